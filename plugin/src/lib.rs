@@ -1,0 +1,22 @@
+//! Stairway mapping plugin: the algorithm side of Stairway.
+//!
+//! A ground robot's mapping stack feeds this crate depth frames with their
+//! camera intrinsics and camera poses; the crate finds ascending stairways
+//! (Delmerico et al., ICRA 2013, Algorithm 1), models each one as an inclined
+//! plane in a bounding box with its steps (Algorithm 2), and anchors it in the
+//! robot's map as a portal between floors. It knows nothing of middleware,
+//! files or clocks: the application owns those.
+//!
+//! ```
+//! use stairway_plugin::{DepthImage, PinholeCamera};
+//!
+//! let camera = PinholeCamera::kinect_v1();
+//! let depth = DepthImage::from_fn(camera.width, camera.height, |_, _| 2.0);
+//! assert_eq!(depth.valid_count(), 640 * 480);
+//! ```
+
+pub mod camera;
+pub mod depth;
+
+pub use camera::{CameraError, PinholeCamera};
+pub use depth::{DepthError, DepthImage};

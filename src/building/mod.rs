@@ -1,0 +1,15 @@
+//! Building descriptions: the TOML files under `maps/` that the simulator
+//! renders and the planner plans over.
+
+mod description;
+mod furniture;
+mod load;
+mod solids;
+mod stairs;
+
+pub use description::{
+    Building, Door, Floor, FurnitureItem, FurnitureKind, MidLanding, Obstacle, Path, Place, Ramp, Stair, View, Wall,
+};
+pub use load::{load, load_dir, parse, BuildingError};
+pub use solids::{building_solids, plan_extent as plan_extent_of, Solid, SolidKind};
+pub use stairs::StairTruth;

@@ -1,0 +1,10 @@
+//! Stairway, the application: the command line, the simulated depth camera,
+//! recordings in and results out. The algorithms live in `stairway-plugin`
+//! (detection, modeling, maps) and `stairway-costmap` (robots, verdicts,
+//! planning); this crate is the glue around them.
+
+pub mod building;
+pub mod picture;
+pub mod record;
+pub mod sim;
+pub mod tum;

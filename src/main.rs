@@ -1,0 +1,153 @@
+//! The `stairway` command line.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use stairway::building::{self, Building};
+use stairway::record;
+use stairway::sim::{SimConfig, Simulation};
+
+/// Stairway: finds, models and plans over ascending stairways in depth
+/// imagery. With no command, runs the demo on the bundled two-floor office.
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulates a depth-camera recording of a building (TUM RGB-D layout).
+    Sim(SimArgs),
+    /// Runs the demo: simulates the bundled two-floor office.
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "out/demo")]
+        out: PathBuf,
+    },
+}
+
+#[derive(clap::Args)]
+struct SimArgs {
+    /// A building file, or a folder holding exactly one.
+    building: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Simulator config (TOML; see `SimConfig`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Random seed (overrides the config's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Keep at most this many frames.
+    #[arg(long)]
+    frames: Option<usize>,
+    /// Floor to sweep.
+    #[arg(long)]
+    floor: Option<String>,
+    /// Drive this named route instead of sweeping.
+    #[arg(long)]
+    route: Option<String>,
+    /// Camera height above the floor \[m\].
+    #[arg(long)]
+    camera_height: Option<f64>,
+    /// Camera tilt downward \[deg\].
+    #[arg(long)]
+    camera_tilt: Option<f64>,
+    /// Turn the sensor noise off.
+    #[arg(long)]
+    no_noise: bool,
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Some(Command::Sim(args)) => sim(&args),
+        Some(Command::Demo { out }) => demo(&out),
+        None => demo(Path::new("out/demo")),
+    }
+}
+
+/// Reads a building file, or the one building file in a folder.
+fn load_building(path: &Path) -> Result<Building> {
+    if path.is_dir() {
+        let mut all = building::load_dir(path)?;
+        if all.len() != 1 {
+            let names: Vec<String> = all.iter().map(|(p, _)| p.display().to_string()).collect();
+            bail!("{}: holds {} building files ({}); name one", path.display(), all.len(), names.join(", "));
+        }
+        return Ok(all.remove(0).1);
+    }
+    Ok(building::load(path)?)
+}
+
+fn sim(args: &SimArgs) -> Result<()> {
+    let building = load_building(&args.building)?;
+    let mut config = match &args.config {
+        Some(path) => SimConfig::load(path)?,
+        None => SimConfig::default(),
+    };
+    config.seed = args.seed.unwrap_or(config.seed);
+    config.max_frames = args.frames.or(config.max_frames);
+    config.floor = args.floor.clone().or(config.floor);
+    config.route = args.route.clone().or(config.route);
+    config.mount.height_m = args.camera_height.unwrap_or(config.mount.height_m);
+    config.mount.tilt_deg = args.camera_tilt.unwrap_or(config.mount.tilt_deg);
+    if args.no_noise {
+        config.noise.enabled = false;
+    }
+    simulate(&building, config, &args.out)
+}
+
+fn simulate(building: &Building, config: SimConfig, out: &Path) -> Result<()> {
+    let sim = Simulation::new(building, config).with_context(|| format!("simulating {}", building.name))?;
+    println!(
+        "simulating {:?}: {} boxes, {} frames, {} stairways -> {}",
+        building.name,
+        sim.renderer().box_count(),
+        sim.len(),
+        sim.truth().len(),
+        out.display()
+    );
+    let bar = ProgressBar::new(sim.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} frames {per_sec} eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let started = Instant::now();
+    let summary = record::write_recording(&sim, building, out, &mut |done, _| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    let secs = started.elapsed().as_secs_f64();
+    println!(
+        "wrote {} frames ({:.1} m driven) in {:.1} s ({:.0} frames/s with PNG encoding)",
+        summary.frames,
+        summary.distance_m,
+        secs,
+        summary.frames as f64 / secs.max(1e-9)
+    );
+    for t in sim.truth() {
+        println!(
+            "  stairway {:?}: {} steps, rise {:.3} m, run {:.3} m, width {:.2} m, pitch {:.1} deg",
+            t.name, t.step_count, t.step_height_m, t.step_depth_m, t.width_m, t.pitch_deg
+        );
+    }
+    println!("  {}/truth.json, {}/plan.png, {}/depth_preview.png", out.display(), out.display(), out.display());
+    Ok(())
+}
+
+fn demo(out: &Path) -> Result<()> {
+    let path = Path::new("maps/two-floor-office");
+    println!(
+        "demo: simulating {} into {} (detection and modeling arrive with the pipeline issues)",
+        path.display(),
+        out.display()
+    );
+    let building = load_building(path)?;
+    simulate(&building, SimConfig::default(), out)
+}

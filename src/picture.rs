@@ -1,0 +1,140 @@
+//! Pictures for people: floor plans with trajectories, colourised depth.
+
+use std::path::Path;
+
+use image::{Rgb, RgbImage};
+use stairway_plugin::DepthImage;
+
+use crate::building::{Solid, SolidKind, StairTruth};
+
+/// A top view of one floor at a fixed scale.
+pub struct FloorPlan {
+    image: RgbImage,
+    extent: [f64; 4],
+    px_per_m: f64,
+}
+
+impl FloorPlan {
+    /// A blank plan of `extent` (`[x_min, y_min, x_max, y_max]` \[m\]).
+    pub fn new(extent: [f64; 4], px_per_m: f64) -> Self {
+        let margin = 0.5;
+        let extent = [extent[0] - margin, extent[1] - margin, extent[2] + margin, extent[3] + margin];
+        let w = (((extent[2] - extent[0]) * px_per_m).ceil() as u32).clamp(16, 4000);
+        let h = (((extent[3] - extent[1]) * px_per_m).ceil() as u32).clamp(16, 4000);
+        Self { image: RgbImage::from_pixel(w, h, Rgb([250, 250, 250])), extent, px_per_m }
+    }
+
+    fn to_px(&self, x: f64, y: f64) -> (f64, f64) {
+        ((x - self.extent[0]) * self.px_per_m, (self.extent[3] - y) * self.px_per_m)
+    }
+
+    /// Draws the boxes of floor `floor` (and the stairs leaving it).
+    pub fn draw_solids(&mut self, solids: &[Solid], floor: usize) {
+        let mut ordered: Vec<&Solid> = solids.iter().filter(|s| s.floor == floor).collect();
+        ordered.sort_by_key(|s| matches!(s.kind, SolidKind::Wall));
+        for s in ordered {
+            let color = match s.kind {
+                SolidKind::Floor | SolidKind::Ceiling => continue,
+                SolidKind::Wall => Rgb([60, 60, 60]),
+                SolidKind::Door => Rgb([150, 100, 50]),
+                SolidKind::Obstacle => Rgb([120, 140, 170]),
+                SolidKind::Stair(_) => Rgb([240, 170, 60]),
+                SolidKind::Railing => Rgb([110, 110, 110]),
+                SolidKind::Ramp => Rgb([120, 190, 120]),
+            };
+            let c = s.corners();
+            let polygon = [c[0], c[1], c[3], c[2]].map(|p| self.to_px(p.x, p.y));
+            self.fill(&polygon, color);
+        }
+    }
+
+    /// Draws the nosing edges of stairways.
+    pub fn draw_stairs(&mut self, truth: &[StairTruth]) {
+        for t in truth {
+            for e in &t.edges_m {
+                self.line([e[0][0], e[0][1]], [e[1][0], e[1][1]], Rgb([140, 60, 0]));
+            }
+        }
+    }
+
+    /// Draws a polyline of map positions.
+    pub fn draw_path(&mut self, points: &[[f64; 2]], color: Rgb<u8>) {
+        for pair in points.windows(2) {
+            self.line(pair[0], pair[1], color);
+        }
+        if let Some(p) = points.first() {
+            self.dot(*p, Rgb([0, 160, 0]));
+        }
+    }
+
+    /// A filled disc at a map position.
+    pub fn dot(&mut self, p: [f64; 2], color: Rgb<u8>) {
+        let (cx, cy) = self.to_px(p[0], p[1]);
+        for dy in -4..=4 {
+            for dx in -4..=4 {
+                if dx * dx + dy * dy <= 16 {
+                    self.put(cx + f64::from(dx), cy + f64::from(dy), color);
+                }
+            }
+        }
+    }
+
+    fn put(&mut self, x: f64, y: f64, color: Rgb<u8>) {
+        if x >= 0.0 && y >= 0.0 && (x as u32) < self.image.width() && (y as u32) < self.image.height() {
+            self.image.put_pixel(x as u32, y as u32, color);
+        }
+    }
+
+    fn line(&mut self, a: [f64; 2], b: [f64; 2], color: Rgb<u8>) {
+        let (p, q) = (self.to_px(a[0], a[1]), self.to_px(b[0], b[1]));
+        let steps = (q.0 - p.0).abs().max((q.1 - p.1).abs()).ceil().max(1.0) as usize;
+        for k in 0..=steps {
+            let t = k as f64 / steps as f64;
+            self.put(p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1), color);
+        }
+    }
+
+    fn fill(&mut self, polygon: &[(f64, f64); 4], color: Rgb<u8>) {
+        let (x0, x1) = polygon.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.0), b.max(p.0)));
+        let (y0, y1) = polygon.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        let (w, h) = (f64::from(self.image.width()), f64::from(self.image.height()));
+        let inside = |x: f64, y: f64| {
+            let mut sign = 0.0f64;
+            for k in 0..4 {
+                let (p, q) = (polygon[k], polygon[(k + 1) % 4]);
+                let cross = (q.0 - p.0) * (y - p.1) - (q.1 - p.1) * (x - p.0);
+                if cross.abs() > 1e-9 {
+                    if sign != 0.0 && cross.signum() != sign {
+                        return false;
+                    }
+                    sign = cross.signum();
+                }
+            }
+            true
+        };
+        for y in y0.max(0.0).floor() as u32..y1.min(h - 1.0).max(0.0).ceil() as u32 {
+            for x in x0.max(0.0).floor() as u32..x1.min(w - 1.0).max(0.0).ceil() as u32 {
+                if inside(f64::from(x) + 0.5, f64::from(y) + 0.5) {
+                    self.image.put_pixel(x, y, color);
+                }
+            }
+        }
+    }
+
+    /// Writes the plan as PNG.
+    pub fn save(&self, path: &Path) -> image::ImageResult<()> {
+        self.image.save(path)
+    }
+}
+
+/// A depth image in false colour (near red, far blue, no reading black).
+pub fn colourise_depth(depth: &DepthImage, max_m: f32) -> RgbImage {
+    RgbImage::from_fn(depth.width(), depth.height(), |u, v| match depth.get(u, v) {
+        None => Rgb([0, 0, 0]),
+        Some(z) => {
+            let t = (z / max_m).clamp(0.0, 1.0);
+            let channel = |centre: f32| (255.0 * (1.0 - (3.0 * (t - centre)).abs()).clamp(0.0, 1.0)) as u8;
+            Rgb([channel(0.0).max(channel(0.25)), channel(0.5), channel(1.0).max(channel(0.75))])
+        }
+    })
+}

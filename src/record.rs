@@ -1,0 +1,91 @@
+//! Writing a simulated recording to disk: the TUM folder, the ground truth
+//! and the pictures that go with it.
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::building::{self, Building, StairTruth};
+use crate::picture::{self, FloorPlan};
+use crate::sim::{SimScratch, Simulation};
+use crate::tum::{TumError, TumWriter};
+
+/// `truth.json`: what a recording's stairways really are, in `map`.
+#[derive(Debug, Serialize, serde::Deserialize)]
+pub struct TruthFile {
+    /// Name of the building.
+    pub building: String,
+    /// Frame of every position (`map`).
+    pub frame_id: String,
+    /// Seed the recording was made with.
+    pub seed: u64,
+    /// Number of frames.
+    pub frames: usize,
+    /// Every stairway of the building.
+    pub stairways: Vec<StairTruth>,
+}
+
+/// What a written recording holds.
+#[derive(Debug, Clone, Copy)]
+pub struct RecordingSummary {
+    /// Frames written.
+    pub frames: usize,
+    /// Stairways in the building.
+    pub stairways: usize,
+    /// Length of the driven trajectory \[m\].
+    pub distance_m: f64,
+}
+
+/// Writes `sim` into `dir` as a TUM folder with `truth.json`, `plan.png`
+/// (floor plan and trajectory) and `depth_preview.png`. Calls `progress`
+/// after each frame with (frames done, frames in all).
+pub fn write_recording(
+    sim: &Simulation,
+    building: &Building,
+    dir: &Path,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<RecordingSummary, TumError> {
+    let camera = sim.config().camera;
+    let mut writer = TumWriter::create(dir, &camera)?;
+    let mut scratch = SimScratch::default();
+    let preview_index = sim.len() / 3;
+    for index in 0..sim.len() {
+        let Some(frame) = sim.frame(index, &mut scratch) else {
+            break;
+        };
+        writer.write(frame.stamp_s, &frame.depth, &frame.map_from_camera, &frame.odom_from_camera)?;
+        if index == preview_index {
+            let path = dir.join("depth_preview.png");
+            let max_m = sim.config().noise.max_range_m as f32;
+            picture::colourise_depth(&frame.depth, max_m)
+                .save(&path)
+                .map_err(|e| TumError::Image { path, message: e.to_string() })?;
+        }
+        progress(index + 1, sim.len());
+    }
+    writer.finish()?;
+    let truth = TruthFile {
+        building: building.name.clone(),
+        frame_id: "map".to_owned(),
+        seed: sim.config().seed,
+        frames: sim.len(),
+        stairways: sim.truth().to_vec(),
+    };
+    let path = dir.join("truth.json");
+    let json = serde_json::to_string_pretty(&truth)
+        .map_err(|e| TumError::Intrinsics { path: path.clone(), message: e.to_string() })?;
+    std::fs::write(&path, json + "\n").map_err(|source| TumError::Io { path: path.clone(), source })?;
+    let (true_base, _) = sim.base_poses();
+    let points: Vec<[f64; 2]> = true_base.iter().map(|p| [p.x, p.y]).collect();
+    let floor = true_base
+        .first()
+        .map_or(0, |p| building.floors.iter().position(|f| (f.elevation_m - p.z).abs() < 1e-6).unwrap_or(0));
+    let mut plan = FloorPlan::new(building::plan_extent_of(building), 40.0);
+    plan.draw_solids(sim.solids(), floor);
+    plan.draw_stairs(sim.truth());
+    plan.draw_path(&points, image::Rgb([220, 30, 30]));
+    let path = dir.join("plan.png");
+    plan.save(&path).map_err(|e| TumError::Image { path, message: e.to_string() })?;
+    let distance_m = points.windows(2).map(|p| (p[1][0] - p[0][0]).hypot(p[1][1] - p[0][1])).sum();
+    Ok(RecordingSummary { frames: sim.len(), stairways: sim.truth().len(), distance_m })
+}
