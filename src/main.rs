@@ -11,6 +11,8 @@ use stairway::building::{self, Building};
 use stairway::record;
 use stairway::sim::{SimConfig, Simulation};
 
+mod detect;
+
 /// Stairway: finds, models and plans over ascending stairways in depth
 /// imagery. With no command, runs the demo on the bundled two-floor office.
 #[derive(Parser)]
@@ -24,12 +26,32 @@ struct Cli {
 enum Command {
     /// Simulates a depth-camera recording of a building (TUM RGB-D layout).
     Sim(SimArgs),
+    /// Runs the stair edge detector (Algorithm 1) alone over a recording.
+    Detect(DetectArgs),
     /// Runs the demo: simulates the bundled two-floor office.
     Demo {
         /// Output folder.
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
     },
+}
+
+#[derive(clap::Args)]
+struct DetectArgs {
+    /// A TUM RGB-D folder.
+    recording: PathBuf,
+    /// Folder for stage pictures of every 30th frame.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Time the detector alone: median and 90th percentile per frame, one thread, after a warm-up.
+    #[arg(long)]
+    bench: bool,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Detector config (TOML; see `DetectorConfig`).
+    #[arg(long)]
+    config: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -69,6 +91,7 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Some(Command::Sim(args)) => sim(&args),
+        Some(Command::Detect(args)) => detect::run(&args),
         Some(Command::Demo { out }) => demo(&out),
         None => demo(Path::new("out/demo")),
     }

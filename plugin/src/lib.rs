@@ -17,6 +17,8 @@
 
 pub mod camera;
 pub mod depth;
+pub mod detect;
 
 pub use camera::{CameraError, PinholeCamera};
 pub use depth::{DepthError, DepthImage};
+pub use detect::{DetectorConfig, EdgeObservation, StairEdgeDetector};

@@ -1,0 +1,243 @@
+//! Alg. 1 line 4: the progressive probabilistic Hough transform (Matas,
+//! Galambos and Kittler, 2000). Edge pixels are visited in a seeded random
+//! order; each votes in a (theta, rho) accumulator; as soon as a bin passes
+//! the threshold, the line through the pixel is followed both ways along the
+//! edge mask (bridging gaps up to `max_gap_px`), its pixels are removed from
+//! the mask and their votes withdrawn, and the run is kept as a segment if it
+//! is long enough.
+
+/// A line segment in image coordinates \[px\].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// One end `(u, v)`.
+    pub a: [f32; 2],
+    /// The other end `(u, v)`.
+    pub b: [f32; 2],
+}
+
+impl Segment {
+    /// Length \[px\].
+    pub fn length(&self) -> f32 {
+        (self.b[0] - self.a[0]).hypot(self.b[1] - self.a[1])
+    }
+
+    /// Direction in `[0, 180)` degrees, image x to the right, y down.
+    pub fn angle_deg(&self) -> f32 {
+        (self.b[1] - self.a[1]).atan2(self.b[0] - self.a[0]).to_degrees().rem_euclid(180.0)
+    }
+}
+
+/// Parameters of the transform.
+#[derive(Clone, Copy, Debug)]
+pub struct HoughParams {
+    /// Votes a bin needs before a line is followed.
+    pub threshold: u32,
+    /// Shortest segment kept \[px\].
+    pub min_length_px: f32,
+    /// Longest gap bridged along a segment \[px\].
+    pub max_gap_px: u32,
+}
+
+const THETAS: usize = 180;
+
+/// Reusable accumulator and tables.
+#[derive(Debug, Default)]
+pub struct Hough {
+    accumulator: Vec<u32>,
+    trig: Vec<(f32, f32)>,
+    points: Vec<u32>,
+    rhos: usize,
+}
+
+impl Hough {
+    /// Finds segments in `edges` (w x h, 1 = edge), which it consumes.
+    pub fn segments(&mut self, edges: &mut [u8], w: usize, h: usize, params: &HoughParams, out: &mut Vec<Segment>) {
+        out.clear();
+        if self.trig.is_empty() {
+            self.trig = (0..THETAS)
+                .map(|t| {
+                    let a = (t as f32).to_radians();
+                    (a.cos(), a.sin())
+                })
+                .collect();
+        }
+        self.rhos = 2 * (w + h) + 1;
+        self.accumulator.clear();
+        self.accumulator.resize(THETAS * self.rhos, 0);
+        self.points.clear();
+        self.points.extend((0..w * h).filter(|&k| edges[k] != 0).map(|k| k as u32));
+        shuffle(&mut self.points);
+        let offset = (w + h) as f32;
+        for i in 0..self.points.len() {
+            let k = self.points[i] as usize;
+            if edges[k] == 0 {
+                continue;
+            }
+            let (u, v) = ((k % w) as f32, (k / w) as f32);
+            let (mut best, mut best_votes) = (0, 0);
+            for (t, &(c, s)) in self.trig.iter().enumerate() {
+                let r = (u * c + v * s + offset).round() as usize;
+                let bin = &mut self.accumulator[t * self.rhos + r];
+                *bin += 1;
+                if *bin > best_votes {
+                    best_votes = *bin;
+                    best = t;
+                }
+            }
+            if best_votes < params.threshold {
+                continue;
+            }
+            let (c, s) = self.trig[best];
+            if let Some(seg) = self.follow(edges, w, h, (u, v), (-s, c), params, offset) {
+                out.push(seg);
+            }
+        }
+    }
+
+    /// Follows the line through `start` with direction `dir` both ways
+    /// (refining the direction from the pixels found), clears its pixels,
+    /// withdraws their votes, and returns it if long enough.
+    #[allow(clippy::too_many_arguments)]
+    fn follow(
+        &mut self,
+        edges: &mut [u8],
+        w: usize,
+        h: usize,
+        start: (f32, f32),
+        dir: (f32, f32),
+        params: &HoughParams,
+        offset: f32,
+    ) -> Option<Segment> {
+        let mut dir = dir;
+        let mut found = Vec::new();
+        for _ in 0..3 {
+            found = walk(edges, w, h, start, dir, params.max_gap_px);
+            dir = refit(&found).unwrap_or(dir);
+        }
+        let along = |p: &(f32, f32)| (p.0 - start.0) * dir.0 + (p.1 - start.1) * dir.1;
+        let lo = found.iter().min_by(|a, b| along(a).total_cmp(&along(b))).copied().unwrap_or(start);
+        let hi = found.iter().max_by(|a, b| along(a).total_cmp(&along(b))).copied().unwrap_or(start);
+        let seg = Segment { a: [lo.0, lo.1], b: [hi.0, hi.1] };
+        let long = seg.length() >= params.min_length_px;
+        for &(x, y) in &found {
+            let idx = y as usize * w + x as usize;
+            if edges[idx] == 0 {
+                continue;
+            }
+            edges[idx] = 0;
+            if long {
+                for (t, &(c, s)) in self.trig.iter().enumerate() {
+                    let r = (x * c + y * s + offset).round() as usize;
+                    let bin = &mut self.accumulator[t * self.rhos + r];
+                    *bin = bin.saturating_sub(1);
+                }
+            }
+        }
+        long.then_some(seg)
+    }
+}
+
+/// Edge pixels within one pixel of the line through `start` along `dir`,
+/// walking both ways until a gap longer than `max_gap` or the border.
+fn walk(edges: &[u8], w: usize, h: usize, start: (f32, f32), dir: (f32, f32), max_gap: u32) -> Vec<(f32, f32)> {
+    let mut found = vec![(start.0.round(), start.1.round())];
+    let normal = (-dir.1, dir.0);
+    for sign in [1.0f32, -1.0] {
+        let mut gap = 0;
+        let mut t = 1.0f32;
+        loop {
+            let (x, y) = (start.0 + sign * t * dir.0, start.1 + sign * t * dir.1);
+            if x < -0.5 || y < -0.5 || x > w as f32 - 0.5 || y > h as f32 - 0.5 {
+                break;
+            }
+            let mut hit = false;
+            for d in [0.0f32, -1.0, 1.0] {
+                let (xi, yi) = ((x + d * normal.0).round(), (y + d * normal.1).round());
+                if xi >= 0.0 && yi >= 0.0 && xi < w as f32 && yi < h as f32 && edges[yi as usize * w + xi as usize] != 0
+                {
+                    found.push((xi, yi));
+                    hit = true;
+                }
+            }
+            if hit {
+                gap = 0;
+            } else {
+                gap += 1;
+                if gap > max_gap {
+                    break;
+                }
+            }
+            t += 1.0;
+        }
+    }
+    found
+}
+
+/// Principal direction of a pixel set.
+fn refit(points: &[(f32, f32)]) -> Option<(f32, f32)> {
+    if points.len() < 3 {
+        return None;
+    }
+    let n = points.len() as f32;
+    let (mx, my) = points.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0 / n, b + p.1 / n));
+    let (mut sxx, mut sxy, mut syy) = (0.0f32, 0.0f32, 0.0f32);
+    for p in points {
+        let (dx, dy) = (p.0 - mx, p.1 - my);
+        sxx += dx * dx;
+        sxy += dx * dy;
+        syy += dy * dy;
+    }
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    Some((angle.cos(), angle.sin()))
+}
+
+/// Fisher-Yates with a fixed-seed xorshift: the same image always gives the
+/// same segments.
+fn shuffle(points: &mut [u32]) {
+    let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+    for i in (1..points.len()).rev() {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        let j = (state % (i as u64 + 1)) as usize;
+        points.swap(i, j);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn draw(edges: &mut [u8], w: usize, a: (f32, f32), b: (f32, f32)) {
+        let n = (b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize;
+        for k in 0..=n {
+            let t = k as f32 / n as f32;
+            let (x, y) = (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
+            edges[y.round() as usize * w + x.round() as usize] = 1;
+        }
+    }
+
+    #[test]
+    fn recovers_known_segments() {
+        let (w, h) = (200, 150);
+        let mut edges = vec![0u8; w * h];
+        let truth = [((20.0, 30.0), (180.0, 40.0)), ((30.0, 100.0), (150.0, 100.0)), ((100.0, 10.0), (120.0, 140.0))];
+        for (a, b) in truth {
+            draw(&mut edges, w, a, b);
+        }
+        let mut hough = Hough::default();
+        let mut out = Vec::new();
+        let params = HoughParams { threshold: 30, min_length_px: 30.0, max_gap_px: 3 };
+        hough.segments(&mut edges, w, h, &params, &mut out);
+        for (a, b) in truth {
+            let expected = Segment { a: [a.0, a.1], b: [b.0, b.1] };
+            let found = out.iter().find(|s| {
+                let d = (s.angle_deg() - expected.angle_deg()).abs();
+                d.min(180.0 - d) < 1.0 && (s.length() - expected.length()).abs() < 2.0
+            });
+            let s = found.unwrap_or_else(|| panic!("segment {a:?}-{b:?} not found in {out:?}"));
+            let close = |p: [f32; 2], q: (f32, f32)| (p[0] - q.0).hypot(p[1] - q.1) <= 1.0;
+            assert!((close(s.a, a) && close(s.b, b)) || (close(s.a, b) && close(s.b, a)), "{s:?} vs {a:?}-{b:?}");
+        }
+    }
+}

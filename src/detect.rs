@@ -1,0 +1,83 @@
+//! `stairway detect`: the detector alone over a recording.
+
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use nalgebra::Vector3;
+use serde_json::json;
+use stairway::picture;
+use stairway::tum::TumRecording;
+use stairway_plugin::{DetectorConfig, StairEdgeDetector};
+
+use crate::DetectArgs;
+
+pub fn run(args: &DetectArgs) -> Result<()> {
+    let rec = TumRecording::open(&args.recording)?;
+    let config = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+            toml::from_str(&text).with_context(|| format!("{}: not a detector config", path.display()))?
+        }
+        None => DetectorConfig::default(),
+    };
+    let mut detector = StairEdgeDetector::new(config)?;
+    let camera = rec.intrinsics.camera;
+    let poses = if rec.odometry.is_empty() { &rec.groundtruth } else { &rec.odometry };
+    let (mut per_frame, mut times_ms, mut detections) = (Vec::new(), Vec::new(), 0usize);
+    for (k, frame) in rec.frames.iter().enumerate() {
+        let depth = rec.load_depth(frame)?;
+        // Gravity from the pose when the recording has one; else a level camera.
+        let up = poses.get(k).map(|p| p.pose.rotation.inverse() * Vector3::z());
+        if args.bench && k == 0 {
+            for _ in 0..5 {
+                detector.detect(&depth, &camera, up)?;
+            }
+        }
+        let started = Instant::now();
+        let found = detector.detect(&depth, &camera, up)?;
+        times_ms.push(started.elapsed().as_secs_f64() * 1e3);
+        let edges = found.as_ref().map_or(0, |o| o.lines.len());
+        detections += usize::from(found.is_some());
+        if !args.json {
+            println!(
+                "frame {k:5} {:.6}: {}",
+                frame.stamp_s,
+                if edges > 0 { format!("stairway, {edges} edges") } else { "-".into() }
+            );
+        }
+        per_frame.push(json!({ "frame": k, "stamp_s": frame.stamp_s, "detected": found.is_some(), "edges": edges }));
+        if let Some(dir) = args.out.as_ref().filter(|_| k % 30 == 0) {
+            std::fs::create_dir_all(dir)?;
+            let stages = detector.stages();
+            let edges_img = image::GrayImage::from_fn(camera.width, camera.height, |u, v| {
+                let i = (v * camera.width + u) as usize;
+                image::Luma([if stages.edges_inner[i] != 0 {
+                    255
+                } else if stages.edges[i] != 0 {
+                    90
+                } else {
+                    0
+                }])
+            });
+            edges_img.save(dir.join(format!("{k:05}_edges.png")))?;
+            picture::colourise_depth(&depth, 5.0).save(dir.join(format!("{k:05}_depth.png")))?;
+        }
+    }
+    let mut sorted = times_ms.clone();
+    sorted.sort_by(f64::total_cmp);
+    let pct = |p: f64| sorted.get(((sorted.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(0.0);
+    if args.json {
+        let mut out = json!({ "frames": rec.frames.len(), "detections": detections, "per_frame": per_frame });
+        if args.bench {
+            out["median_ms"] = json!(pct(0.5));
+            out["p90_ms"] = json!(pct(0.9));
+        }
+        println!("{out}");
+    } else {
+        println!("{} frames, {} with a stairway", rec.frames.len(), detections);
+        if args.bench {
+            println!("detector alone, one thread: median {:.3} ms, p90 {:.3} ms per frame", pct(0.5), pct(0.9));
+        }
+    }
+    Ok(())
+}
