@@ -23,15 +23,25 @@ pub fn smooth(input: &[f32], w: usize, h: usize, tmp: &mut Vec<f32>, out: &mut V
     }
 }
 
+/// Per-pixel scratch of [`canny`], kept by the caller so frames reuse it.
+pub struct Buffers<'a> {
+    /// Gradient magnitude.
+    pub magnitude: &'a mut Vec<f32>,
+    /// Quantised gradient direction.
+    pub direction: &'a mut Vec<u8>,
+}
+
 /// Canny edges of `image` (NaN = no data, never an edge) into `edges`
 /// (1 = edge). Gradient magnitudes are Sobel / 8, in image units per pixel;
 /// `low` and `high` are the hysteresis thresholds in those units.
-pub fn canny(image: &[f32], w: usize, h: usize, low: f32, high: f32, magnitude: &mut Vec<f32>, edges: &mut Vec<u8>) {
+pub fn canny(image: &[f32], w: usize, h: usize, low: f32, high: f32, buffers: Buffers, edges: &mut Vec<u8>) {
+    let Buffers { magnitude, direction } = buffers;
     magnitude.clear();
     magnitude.resize(w * h, 0.0);
     edges.clear();
     edges.resize(w * h, 0);
-    let mut direction = vec![0u8; w * h];
+    direction.clear();
+    direction.resize(w * h, 0);
     for v in 1..h.saturating_sub(1) {
         for u in 1..w.saturating_sub(1) {
             let k = v * w + u;
@@ -105,8 +115,8 @@ mod tests {
     fn a_step_gives_one_line_of_edges() {
         let (w, h) = (40, 30);
         let image: Vec<f32> = (0..w * h).map(|k| if k / w < 15 { 0.0 } else { 1.0 }).collect();
-        let (mut m, mut e) = (Vec::new(), Vec::new());
-        canny(&image, w, h, 0.1, 0.2, &mut m, &mut e);
+        let (mut m, mut d, mut e) = (Vec::new(), Vec::new(), Vec::new());
+        canny(&image, w, h, 0.1, 0.2, Buffers { magnitude: &mut m, direction: &mut d }, &mut e);
         for u in 2..w - 2 {
             let rows: Vec<usize> = (0..h).filter(|&v| e[v * w + u] == 1).collect();
             assert!(rows == vec![15] || rows == vec![14], "column {u}: edges at rows {rows:?}");

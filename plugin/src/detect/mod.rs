@@ -17,6 +17,7 @@ mod plane;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::depth::is_valid;
 use crate::{DepthImage, PinholeCamera};
 pub use hough::{HoughParams, Segment};
 pub use plane::Plane;
@@ -129,10 +130,15 @@ pub struct EdgeObservation {
     pub plane: Plane,
     /// Pitch of that plane from horizontal \[rad\].
     pub pitch_rad: f64,
-    /// Centroid of the points \[m\].
-    pub centroid_in_camera: Point3<f64>,
     /// Bounding box of the kept lines `[u_min, v_min, u_max, v_max]` \[px\].
     pub bbox_px: [f32; 4],
+}
+
+impl EdgeObservation {
+    /// Centroid of the edge points \[m\] (the plane passes through it).
+    pub fn centroid_in_camera(&self) -> Point3<f64> {
+        self.plane.centroid
+    }
 }
 
 /// Intermediate images of the last frame, for pictures like the paper's Fig. 2.
@@ -158,6 +164,7 @@ pub struct StairEdgeDetector {
     tmp: Vec<f32>,
     smooth: Vec<f32>,
     magnitude: Vec<f32>,
+    direction: Vec<u8>,
     hough: hough::Hough,
     stages: Stages,
 }
@@ -187,6 +194,7 @@ impl StairEdgeDetector {
             tmp: Vec::new(),
             smooth: Vec::new(),
             magnitude: Vec::new(),
+            direction: Vec::new(),
             hough: hough::Hough::default(),
             stages: Stages::default(),
         })
@@ -254,7 +262,7 @@ impl StairEdgeDetector {
     /// Canny on the vertical derivative of smoothed inverse depth.
     fn prepare(&mut self, depth: &DepthImage, w: usize, h: usize) {
         self.inverse.clear();
-        self.inverse.extend(depth.data().iter().map(|&z| if z.is_finite() && z > 0.0 { 1.0 / z } else { f32::NAN }));
+        self.inverse.extend(depth.data().iter().map(|&z| if is_valid(z) { 1.0 / z } else { f32::NAN }));
         canny::smooth(&self.inverse, w, h, &mut self.tmp, &mut self.smooth);
         let input = &mut self.stages.canny_input;
         input.clear();
@@ -266,7 +274,8 @@ impl StairEdgeDetector {
             }
         }
         let (low, high) = (self.config.canny_low, self.config.canny_high);
-        canny::canny(&self.stages.canny_input, w, h, low, high, &mut self.magnitude, &mut self.stages.edges);
+        let buffers = canny::Buffers { magnitude: &mut self.magnitude, direction: &mut self.direction };
+        canny::canny(&self.stages.canny_input, w, h, low, high, buffers, &mut self.stages.edges);
     }
 
     fn observe(
@@ -302,15 +311,7 @@ impl StairEdgeDetector {
         if pitch_deg < self.config.min_pitch_deg || pitch_deg > self.config.max_pitch_deg {
             return None;
         }
-        let centroid = plane.centroid;
-        Some(EdgeObservation {
-            points_in_camera: points,
-            lines: lines_out,
-            plane,
-            pitch_rad: pitch,
-            centroid_in_camera: centroid,
-            bbox_px: bbox,
-        })
+        Some(EdgeObservation { points_in_camera: points, lines: lines_out, plane, pitch_rad: pitch, bbox_px: bbox })
     }
 }
 
@@ -318,7 +319,7 @@ impl StairEdgeDetector {
 fn remove_boundary(edges: &mut [u8], depth: &DepthImage, radius: usize) {
     let (w, h) = (depth.width() as usize, depth.height() as usize);
     let data = depth.data();
-    let invalid = |k: usize| !(data[k].is_finite() && data[k] > 0.0);
+    let invalid = |k: usize| !is_valid(data[k]);
     for v in 0..h {
         for u in 0..w {
             let k = v * w + u;
