@@ -21,6 +21,7 @@ pub fn run(args: &DetectArgs) -> Result<()> {
         None => DetectorConfig::default(),
     };
     let mut detector = StairEdgeDetector::new(config)?;
+    detector.keep_stages(args.out.is_some());
     let camera = rec.intrinsics.camera;
     let poses = if rec.odometry.is_empty() { &rec.groundtruth } else { &rec.odometry };
     let (mut per_frame, mut times_ms, mut detections) = (Vec::new(), Vec::new(), 0usize);

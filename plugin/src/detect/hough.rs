@@ -39,19 +39,31 @@ pub struct HoughParams {
 }
 
 const THETAS: usize = 180;
+/// Mask value of an edge pixel whose votes are in the accumulator.
+const VOTED: u8 = 2;
 
 /// Reusable accumulator and tables.
 #[derive(Debug, Default)]
 pub struct Hough {
-    accumulator: Vec<u32>,
+    accumulator: Vec<u16>,
     trig: Vec<(f32, f32)>,
     points: Vec<u32>,
+    found: Vec<(f32, f32)>,
     rhos: usize,
 }
 
 impl Hough {
-    /// Finds segments in `edges` (w x h, 1 = edge), which it consumes.
-    pub fn segments(&mut self, edges: &mut [u8], w: usize, h: usize, params: &HoughParams, out: &mut Vec<Segment>) {
+    /// Finds segments in `edges` (w x h, 1 = edge), which it consumes;
+    /// `pixels` lists the indices of its edge pixels.
+    pub fn segments(
+        &mut self,
+        edges: &mut [u8],
+        pixels: &[u32],
+        w: usize,
+        h: usize,
+        params: &HoughParams,
+        out: &mut Vec<Segment>,
+    ) {
         out.clear();
         if self.trig.is_empty() {
             self.trig = (0..THETAS)
@@ -61,30 +73,36 @@ impl Hough {
                 })
                 .collect();
         }
-        self.rhos = 2 * (w + h) + 1;
+        // rho = u cos + v sin lies in (-w, diagonal) for theta in [0, 180).
+        let offset = w as f32;
+        self.rhos = w + (w as f32).hypot(h as f32).ceil() as usize + 2;
         self.accumulator.clear();
         self.accumulator.resize(THETAS * self.rhos, 0);
         self.points.clear();
-        self.points.extend((0..w * h).filter(|&k| edges[k] != 0).map(|k| k as u32));
+        self.points.extend_from_slice(pixels);
         shuffle(&mut self.points);
-        let offset = (w + h) as f32;
         for i in 0..self.points.len() {
             let k = self.points[i] as usize;
             if edges[k] == 0 {
                 continue;
             }
+            edges[k] = VOTED;
             let (u, v) = ((k % w) as f32, (k / w) as f32);
-            let (mut best, mut best_votes) = (0, 0);
-            for (t, &(c, s)) in self.trig.iter().enumerate() {
-                let r = (u * c + v * s + offset).round() as usize;
-                let bin = &mut self.accumulator[t * self.rhos + r];
-                *bin += 1;
-                if *bin > best_votes {
-                    best_votes = *bin;
-                    best = t;
-                }
+            // Three straight loops, the first and last vectorised: the bins,
+            // the votes, the most voted bin.
+            let mut bins = [0u32; THETAS];
+            for (t, (b, &(c, s))) in bins.iter_mut().zip(&self.trig).enumerate() {
+                *b = (t * self.rhos) as u32 + (u * c + v * s + offset + 0.5) as i32 as u32;
             }
-            if best_votes < params.threshold {
+            let mut votes = [0u16; THETAS];
+            for (n, &b) in votes.iter_mut().zip(&bins) {
+                let bin = &mut self.accumulator[b as usize];
+                *bin = bin.saturating_add(1);
+                *n = *bin;
+            }
+            let best_votes = votes.iter().copied().fold(0, u16::max);
+            let best = votes.iter().position(|&n| n == best_votes).unwrap_or(0);
+            if u32::from(best_votes) < params.threshold {
                 continue;
             }
             let (c, s) = self.trig[best];
@@ -109,9 +127,9 @@ impl Hough {
         offset: f32,
     ) -> Option<Segment> {
         let mut dir = dir;
-        let mut found = Vec::new();
+        let mut found = std::mem::take(&mut self.found);
         for _ in 0..3 {
-            found = walk(edges, w, h, start, dir, params.max_gap_px);
+            walk(edges, w, h, start, dir, params.max_gap_px, &mut found);
             dir = refit(&found).unwrap_or(dir);
         }
         let along = |p: &(f32, f32)| (p.0 - start.0) * dir.0 + (p.1 - start.1) * dir.1;
@@ -121,26 +139,34 @@ impl Hough {
         let long = seg.length() >= params.min_length_px;
         for &(x, y) in &found {
             let idx = y as usize * w + x as usize;
-            if edges[idx] == 0 {
-                continue;
-            }
+            let voted = edges[idx] == VOTED;
             edges[idx] = 0;
-            if long {
-                for (t, &(c, s)) in self.trig.iter().enumerate() {
-                    let r = (x * c + y * s + offset).round() as usize;
-                    let bin = &mut self.accumulator[t * self.rhos + r];
+            // Only pixels that voted hold votes to withdraw.
+            if long && voted {
+                for (&(c, s), row) in self.trig.iter().zip(self.accumulator.chunks_exact_mut(self.rhos)) {
+                    let bin = &mut row[(x * c + y * s + offset + 0.5) as usize];
                     *bin = bin.saturating_sub(1);
                 }
             }
         }
+        self.found = found;
         long.then_some(seg)
     }
 }
 
 /// Edge pixels within one pixel of the line through `start` along `dir`,
 /// walking both ways until a gap longer than `max_gap` or the border.
-fn walk(edges: &[u8], w: usize, h: usize, start: (f32, f32), dir: (f32, f32), max_gap: u32) -> Vec<(f32, f32)> {
-    let mut found = vec![(start.0.round(), start.1.round())];
+fn walk(
+    edges: &[u8],
+    w: usize,
+    h: usize,
+    start: (f32, f32),
+    dir: (f32, f32),
+    max_gap: u32,
+    found: &mut Vec<(f32, f32)>,
+) {
+    found.clear();
+    found.push((start.0.round(), start.1.round()));
     let normal = (-dir.1, dir.0);
     for sign in [1.0f32, -1.0] {
         let mut gap = 0;
@@ -170,7 +196,6 @@ fn walk(edges: &[u8], w: usize, h: usize, start: (f32, f32), dir: (f32, f32), ma
             t += 1.0;
         }
     }
-    found
 }
 
 /// Principal direction of a pixel set.
@@ -228,7 +253,8 @@ mod tests {
         let mut hough = Hough::default();
         let mut out = Vec::new();
         let params = HoughParams { threshold: 30, min_length_px: 30.0, max_gap_px: 3 };
-        hough.segments(&mut edges, w, h, &params, &mut out);
+        let pixels: Vec<u32> = (0..w * h).filter(|&k| edges[k] != 0).map(|k| k as u32).collect();
+        hough.segments(&mut edges, &pixels, w, h, &params, &mut out);
         for (a, b) in truth {
             let expected = Segment { a: [a.0, a.1], b: [b.0, b.1] };
             let found = out.iter().find(|s| {

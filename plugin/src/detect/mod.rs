@@ -157,15 +157,20 @@ pub struct Stages {
 }
 
 /// Finds the edges of ascending steps in depth images.
+///
+/// Keeps every per-pixel buffer between frames: after the first frame of a
+/// given size, a frame allocates only for its result.
 #[derive(Debug)]
 pub struct StairEdgeDetector {
     config: DetectorConfig,
     inverse: Vec<f32>,
     tmp: Vec<f32>,
-    smooth: Vec<f32>,
     magnitude: Vec<f32>,
-    direction: Vec<u8>,
+    stack: Vec<u32>,
+    edges: Vec<u8>,
+    found: Vec<u32>,
     hough: hough::Hough,
+    keep_stages: bool,
     stages: Stages,
 }
 
@@ -192,10 +197,12 @@ impl StairEdgeDetector {
             config,
             inverse: Vec::new(),
             tmp: Vec::new(),
-            smooth: Vec::new(),
             magnitude: Vec::new(),
-            direction: Vec::new(),
+            stack: Vec::new(),
+            edges: Vec::new(),
+            found: Vec::new(),
             hough: hough::Hough::default(),
+            keep_stages: false,
             stages: Stages::default(),
         })
     }
@@ -205,7 +212,16 @@ impl StairEdgeDetector {
         &self.config
     }
 
-    /// The intermediate images of the last call to [`StairEdgeDetector::detect`].
+    /// Whether to keep the intermediate images of each frame for
+    /// [`StairEdgeDetector::stages`] (off by default: it costs two copies of
+    /// the edge mask per frame).
+    pub fn keep_stages(&mut self, keep: bool) {
+        self.keep_stages = keep;
+    }
+
+    /// The intermediate images of the last call to
+    /// [`StairEdgeDetector::detect`]; the images are empty unless
+    /// [`StairEdgeDetector::keep_stages`] is on, the lines are always there.
     pub fn stages(&self) -> &Stages {
         &self.stages
     }
@@ -229,7 +245,9 @@ impl StairEdgeDetector {
         }
         let up = up_in_camera.and_then(|u| u.try_normalize(1e-9)).unwrap_or(-Vector3::y());
         let (w, h) = (depth.width() as usize, depth.height() as usize);
-        if w < 8 || h < 8 {
+        self.stages.candidates.clear();
+        self.stages.kept.clear();
+        if w < 16 || h < 16 {
             return Ok(None);
         }
         self.prepare(depth, w, h);
@@ -238,13 +256,7 @@ impl StairEdgeDetector {
             min_length_px: self.config.min_line_px,
             max_gap_px: self.config.max_gap_px,
         };
-        let mut edges = std::mem::take(&mut self.stages.edges_inner);
-        edges.clone_from(&self.stages.edges);
-        remove_boundary(&mut edges, depth, self.config.boundary_px);
-        self.stages.edges_inner.clone_from(&edges);
-        let mut candidates = std::mem::take(&mut self.stages.candidates);
-        self.hough.segments(&mut edges, w, h, &params, &mut candidates);
-        self.stages.candidates = candidates;
+        self.hough.segments(&mut self.edges, &self.found, w, h, &params, &mut self.stages.candidates);
         let c = &self.config;
         let merged =
             lines::merge_collinear(&self.stages.candidates, c.merge_angle_deg, c.merge_offset_px, c.merge_gap_px);
@@ -259,23 +271,27 @@ impl StairEdgeDetector {
         Ok(self.observe(&kept, bbox, window, depth, camera, &up))
     }
 
-    /// Canny on the vertical derivative of smoothed inverse depth.
+    /// Alg. 1 lines 2-3: Canny on the vertical derivative of smoothed inverse
+    /// depth, then the boundary edges removed. Leaves the mask in `edges`
+    /// and its pixels in `found`.
     fn prepare(&mut self, depth: &DepthImage, w: usize, h: usize) {
         self.inverse.clear();
         self.inverse.extend(depth.data().iter().map(|&z| if is_valid(z) { 1.0 / z } else { f32::NAN }));
-        canny::smooth(&self.inverse, w, h, &mut self.tmp, &mut self.smooth);
         let input = &mut self.stages.canny_input;
-        input.clear();
-        input.resize(w * h, f32::NAN);
-        for v in 1..h - 1 {
-            for u in 0..w {
-                let k = v * w + u;
-                input[k] = (self.smooth[k + w] - self.smooth[k - w]) / 2.0;
-            }
-        }
+        canny::separable(&self.inverse, w, h, &canny::SMOOTH5, &canny::smooth_then_derivative(), &mut self.tmp, input);
         let (low, high) = (self.config.canny_low, self.config.canny_high);
-        let buffers = canny::Buffers { magnitude: &mut self.magnitude, direction: &mut self.direction };
-        canny::canny(&self.stages.canny_input, w, h, low, high, buffers, &mut self.stages.edges);
+        let buffers = canny::Buffers { magnitude: &mut self.magnitude, stack: &mut self.stack };
+        canny::canny(input, w, h, (low, high), buffers, &mut self.edges, &mut self.found);
+        if self.keep_stages {
+            self.stages.edges.clone_from(&self.edges);
+        }
+        remove_boundary(&mut self.edges, &mut self.found, depth, self.config.boundary_px);
+        if self.keep_stages {
+            self.stages.edges_inner.clone_from(&self.edges);
+        } else {
+            self.stages.edges.clear();
+            self.stages.edges_inner.clear();
+        }
     }
 
     fn observe(
@@ -315,24 +331,23 @@ impl StairEdgeDetector {
     }
 }
 
-/// Alg. 1 line 3: drops edge pixels within `radius` of a pixel with no reading.
-fn remove_boundary(edges: &mut [u8], depth: &DepthImage, radius: usize) {
+/// Alg. 1 line 3: drops the edge pixels within `radius` of a pixel with no
+/// reading or of the image border, from the mask and from the pixel list.
+fn remove_boundary(edges: &mut [u8], found: &mut Vec<u32>, depth: &DepthImage, radius: usize) {
     let (w, h) = (depth.width() as usize, depth.height() as usize);
     let data = depth.data();
-    let invalid = |k: usize| !is_valid(data[k]);
-    for v in 0..h {
-        for u in 0..w {
-            let k = v * w + u;
-            if edges[k] == 0 {
-                continue;
-            }
-            let near_hole = (v.saturating_sub(radius)..=(v + radius).min(h - 1))
-                .any(|vv| (u.saturating_sub(radius)..=(u + radius).min(w - 1)).any(|uu| invalid(vv * w + uu)));
-            if near_hole || u < radius || v < radius || u + radius >= w || v + radius >= h {
-                edges[k] = 0;
-            }
+    found.retain(|&k| {
+        let k = k as usize;
+        let (u, v) = (k % w, k / w);
+        let inside = u >= radius && v >= radius && u + radius < w && v + radius < h;
+        let keep = inside
+            && (v - radius..=v + radius)
+                .all(|vv| data[vv * w + u - radius..=vv * w + u + radius].iter().all(|&z| is_valid(z)));
+        if !keep {
+            edges[k] = 0;
         }
-    }
+        keep
+    });
 }
 
 /// The columns where every kept line is present (the paper's window).
