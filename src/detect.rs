@@ -39,29 +39,25 @@ pub fn run(args: &DetectArgs) -> Result<()> {
         times_ms.push(started.elapsed().as_secs_f64() * 1e3);
         let edges = found.as_ref().map_or(0, |o| o.lines.len());
         detections += usize::from(found.is_some());
+        let why = detector.rejection().map(|r| format!("{r:?}"));
         if !args.json {
-            println!(
-                "frame {k:5} {:.6}: {}",
-                frame.stamp_s,
-                if edges > 0 { format!("stairway, {edges} edges") } else { "-".into() }
-            );
+            let seen = match (&found, &why) {
+                (Some(o), _) => format!("stairway, {edges} edges, pitch {:.1} deg", o.pitch_rad.to_degrees()),
+                (None, Some(why)) => format!("- ({why})"),
+                (None, None) => "-".into(),
+            };
+            println!("frame {k:5} {:.6}: {seen}", frame.stamp_s);
         }
-        per_frame.push(json!({ "frame": k, "stamp_s": frame.stamp_s, "detected": found.is_some(), "edges": edges }));
-        if let Some(dir) = args.out.as_ref().filter(|_| k % 30 == 0) {
-            std::fs::create_dir_all(dir)?;
-            let stages = detector.stages();
-            let edges_img = image::GrayImage::from_fn(camera.width, camera.height, |u, v| {
-                let i = (v * camera.width + u) as usize;
-                image::Luma([if stages.edges_inner[i] != 0 {
-                    255
-                } else if stages.edges[i] != 0 {
-                    90
-                } else {
-                    0
-                }])
-            });
-            edges_img.save(dir.join(format!("{k:05}_edges.png")))?;
-            picture::colourise_depth(&depth, 5.0).save(dir.join(format!("{k:05}_depth.png")))?;
+        per_frame.push(json!({
+            "frame": k, "stamp_s": frame.stamp_s, "detected": found.is_some(), "edges": edges, "rejected": why,
+        }));
+        let chosen = args.frames.as_ref().map_or(k % 30 == 0, |list| list.contains(&k));
+        if let Some(dir) = args.out.as_ref().filter(|_| chosen) {
+            std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
+            let path = dir.join(format!("{k:05}_stages.png"));
+            picture::detector_stages(&depth, detector.stages(), found.as_ref().map(|o| o.bbox_px))
+                .save(&path)
+                .with_context(|| format!("{}", path.display()))?;
         }
     }
     let mut sorted = times_ms.clone();

@@ -40,9 +40,12 @@ enum Command {
 struct DetectArgs {
     /// A TUM RGB-D folder.
     recording: PathBuf,
-    /// Folder for stage pictures of every 30th frame.
+    /// Folder for pictures of the detector's stages (like the paper's Fig. 2).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Frames to picture with `--out`, e.g. `--frames 10,250` (default: every 30th).
+    #[arg(long, value_delimiter = ',')]
+    frames: Option<Vec<usize>>,
     /// Time the detector alone: median and 90th percentile per frame, one thread, after a warm-up.
     #[arg(long)]
     bench: bool,

@@ -87,11 +87,7 @@ impl FloorPlan {
 
     fn line(&mut self, a: [f64; 2], b: [f64; 2], color: Rgb<u8>) {
         let (p, q) = (self.to_px(a[0], a[1]), self.to_px(b[0], b[1]));
-        let steps = (q.0 - p.0).abs().max((q.1 - p.1).abs()).ceil().max(1.0) as usize;
-        for k in 0..=steps {
-            let t = k as f64 / steps as f64;
-            self.put(p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1), color);
-        }
+        draw_segment(&mut self.image, [p.0 as f32, p.1 as f32], [q.0 as f32, q.1 as f32], color);
     }
 
     fn fill(&mut self, polygon: &[(f64, f64); 4], color: Rgb<u8>) {
@@ -137,4 +133,61 @@ pub fn colourise_depth(depth: &DepthImage, max_m: f32) -> RgbImage {
             Rgb([channel(0.0).max(channel(0.25)), channel(0.5), channel(1.0).max(channel(0.75))])
         }
     })
+}
+
+/// The stages of Algorithm 1 on one frame, like the paper's Fig. 2, as one
+/// picture of six panels: depth, Canny edges, edges without boundary edges,
+/// the Hough segments, the kept lines, and their bounding box over the depth.
+/// `stages` must come from a detector with `keep_stages(true)`.
+pub fn detector_stages(
+    depth: &DepthImage,
+    stages: &stairway_plugin::detect::Stages,
+    bbox: Option<[f32; 4]>,
+) -> RgbImage {
+    let (w, h) = (depth.width(), depth.height());
+    let mut out = RgbImage::new(3 * w, 2 * h);
+    let colour_depth = colourise_depth(depth, 5.0);
+    let mask = |m: &[u8], k: usize| m.get(k).is_some_and(|&e| e != 0);
+    for v in 0..h {
+        for u in 0..w {
+            let k = (v * w + u) as usize;
+            let d = *colour_depth.get_pixel(u, v);
+            let dim = Rgb(d.0.map(|c| c / 3));
+            out.put_pixel(u, v, d);
+            let on = |m: &[u8]| if mask(m, k) { Rgb([255, 255, 255]) } else { Rgb([0, 0, 0]) };
+            out.put_pixel(w + u, v, on(&stages.edges));
+            out.put_pixel(2 * w + u, v, on(&stages.edges_inner));
+            out.put_pixel(u, h + v, if mask(&stages.edges_inner, k) { Rgb([90, 90, 90]) } else { Rgb([0, 0, 0]) });
+            out.put_pixel(w + u, h + v, Rgb([0, 0, 0]));
+            out.put_pixel(2 * w + u, h + v, dim);
+        }
+    }
+    let palette = [[230, 60, 60], [60, 200, 90], [70, 120, 240], [240, 200, 40], [200, 80, 220], [60, 210, 220]];
+    for (i, s) in stages.candidates.iter().enumerate() {
+        draw_segment(&mut out, [s.a[0], s.a[1] + h as f32], [s.b[0], s.b[1] + h as f32], Rgb(palette[i % 6]));
+    }
+    for s in &stages.kept {
+        let shift = |p: [f32; 2], dx: u32| [p[0] + dx as f32, p[1] + h as f32];
+        draw_segment(&mut out, shift(s.a, w), shift(s.b, w), Rgb([60, 220, 90]));
+        draw_segment(&mut out, shift(s.a, 2 * w), shift(s.b, 2 * w), Rgb([60, 220, 90]));
+    }
+    if let Some([u0, v0, u1, v1]) = bbox {
+        let (x0, x1, y0, y1) = (u0 + 2.0 * w as f32, u1 + 2.0 * w as f32, v0 + h as f32, v1 + h as f32);
+        for (a, b) in [([x0, y0], [x1, y0]), ([x1, y0], [x1, y1]), ([x1, y1], [x0, y1]), ([x0, y1], [x0, y0])] {
+            draw_segment(&mut out, a, b, Rgb([255, 255, 255]));
+        }
+    }
+    out
+}
+
+/// A one-pixel line between two image points (clipped to the image).
+fn draw_segment(image: &mut RgbImage, a: [f32; 2], b: [f32; 2], colour: Rgb<u8>) {
+    let n = (b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil().max(1.0) as usize;
+    for k in 0..=n {
+        let t = k as f32 / n as f32;
+        let (x, y) = ((a[0] + t * (b[0] - a[0])).round(), (a[1] + t * (b[1] - a[1])).round());
+        if x >= 0.0 && y >= 0.0 && (x as u32) < image.width() && (y as u32) < image.height() {
+            image.put_pixel(x as u32, y as u32, colour);
+        }
+    }
 }

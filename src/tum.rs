@@ -140,25 +140,33 @@ impl TumRecording {
 
     /// Loads one depth frame, checking its format and size.
     pub fn load_depth(&self, frame: &TumFrame) -> Result<DepthImage, TumError> {
-        let path = &frame.path;
-        let bad = |message: String| TumError::Image { path: path.clone(), message };
-        let image = image::ImageReader::open(path).map_err(io(path))?.decode().map_err(|e| bad(e.to_string()))?;
-        let image::DynamicImage::ImageLuma16(gray) = image else {
-            return Err(bad(format!("is {:?}, not a 16-bit single-channel PNG", image.color())));
-        };
+        let depth = read_depth_png(&frame.path, self.intrinsics.depth_scale)?;
         let camera = &self.intrinsics.camera;
-        if (gray.width(), gray.height()) != (camera.width, camera.height) {
-            return Err(bad(format!(
-                "is {} x {}, but the camera is {} x {}",
-                gray.width(),
-                gray.height(),
-                camera.width,
-                camera.height
-            )));
+        if (depth.width(), depth.height()) != (camera.width, camera.height) {
+            return Err(TumError::Image {
+                path: frame.path.clone(),
+                message: format!(
+                    "is {} x {}, but the camera is {} x {}",
+                    depth.width(),
+                    depth.height(),
+                    camera.width,
+                    camera.height
+                ),
+            });
         }
-        DepthImage::from_u16(gray.width(), gray.height(), gray.as_raw(), self.intrinsics.depth_scale)
-            .map_err(|e| bad(e.to_string()))
+        Ok(depth)
     }
+}
+
+/// Reads a 16-bit single-channel depth PNG with `units_per_m` (1000 for
+/// millimetres, 5000 for TUM's default); 0 is no reading.
+pub fn read_depth_png(path: &Path, units_per_m: f32) -> Result<DepthImage, TumError> {
+    let bad = |message: String| TumError::Image { path: path.to_path_buf(), message };
+    let image = image::ImageReader::open(path).map_err(io(path))?.decode().map_err(|e| bad(e.to_string()))?;
+    let image::DynamicImage::ImageLuma16(gray) = image else {
+        return Err(bad(format!("is {:?}, not a 16-bit single-channel PNG", image.color())));
+    };
+    DepthImage::from_u16(gray.width(), gray.height(), gray.as_raw(), units_per_m).map_err(|e| bad(e.to_string()))
 }
 
 type Fields<'a> = [&'a str];

@@ -1,5 +1,10 @@
 //! Integration tests: one binary, one module per topic.
 
+// A test fails by panicking; helpers unwrap as tests do.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod buildings;
+mod detect;
+mod real_data;
 mod sim;
 mod sim_recording;

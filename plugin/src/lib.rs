@@ -21,4 +21,4 @@ pub mod detect;
 
 pub use camera::{CameraError, PinholeCamera};
 pub use depth::{DepthError, DepthImage};
-pub use detect::{DetectorConfig, EdgeObservation, StairEdgeDetector};
+pub use detect::{DetectorConfig, EdgeObservation, Rejection, StairEdgeDetector};

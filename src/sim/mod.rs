@@ -7,6 +7,7 @@ pub mod noise;
 pub mod odometry;
 pub mod render;
 pub mod trajectory;
+pub mod visibility;
 
 use std::path::Path;
 
@@ -135,6 +136,13 @@ pub struct SimFrame {
 #[derive(Debug, Default)]
 pub struct SimScratch {
     ideal: IdealFrame,
+}
+
+impl SimScratch {
+    /// The noise-free render of the last frame made with this scratch.
+    pub fn ideal(&self) -> &IdealFrame {
+        &self.ideal
+    }
 }
 
 /// A building, a trajectory through it and a sensor: a depth sequence.

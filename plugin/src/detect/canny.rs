@@ -8,64 +8,93 @@
 //! threshold, by comparing `|gy|` with `tan(22.5 deg) |gx|` instead of calling
 //! `atan2`.
 
-/// Separable filters: `out = Kv * (Kh * input)`, both kernels centred, on a
-/// w x h image. Pixels whose window leaves the image are NaN.
-pub fn separable<const H: usize, const V: usize>(
-    input: &[f32],
-    w: usize,
-    h: usize,
-    kh: &[f32; H],
-    kv: &[f32; V],
-    tmp: &mut Vec<f32>,
-    out: &mut Vec<f32>,
-) {
-    let (rh, rv) = (H / 2, V / 2);
-    tmp.resize(w * h, f32::NAN);
+/// Buffers of [`smooth_with_holes`].
+#[derive(Debug, Default)]
+pub struct HoleScratch {
+    numerator: Vec<f32>,
+    weight: Vec<f32>,
+    row_value: Vec<f32>,
+    row_valid: Vec<f32>,
+}
+
+/// Normalised convolution with [`SMOOTH5`] in both directions: each pixel
+/// becomes the weighted mean of the valid (not NaN) pixels of its 5 x 5
+/// window, or NaN when they carry less than half the window's weight. So an
+/// isolated dropout is filled from its neighbours instead of blanking every
+/// filter window that touches it, and only real holes stay holes.
+pub fn smooth_with_holes(input: &[f32], w: usize, h: usize, scratch: &mut HoleScratch, out: &mut Vec<f32>) {
+    const R: usize = 2;
+    let HoleScratch { numerator, weight, row_value, row_valid } = scratch;
+    numerator.resize(w * h, 0.0);
+    weight.resize(w * h, 0.0);
+    row_value.resize(w, 0.0);
+    row_valid.resize(w, 0.0);
     out.resize(w * h, f32::NAN);
-    if w <= 2 * rh || h <= 2 * rv || input.len() != w * h {
-        tmp.fill(f32::NAN);
+    if w <= 2 * R || h <= 2 * R || input.len() != w * h {
         out.fill(f32::NAN);
         return;
     }
-    let n = w - 2 * rh;
-    for (src, dst) in input.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
-        dst[..rh].fill(f32::NAN);
-        dst[w - rh..].fill(f32::NAN);
-        let taps: [&[f32]; H] = std::array::from_fn(|t| &src[t..t + n]);
-        for (i, d) in dst[rh..w - rh].iter_mut().enumerate() {
-            let mut acc = 0.0;
-            for t in 0..H {
-                acc += kh[t] * taps[t][i];
+    let n = w - 2 * R;
+    for ((src, num), den) in input.chunks_exact(w).zip(numerator.chunks_exact_mut(w)).zip(weight.chunks_exact_mut(w)) {
+        num[..R].fill(0.0);
+        num[w - R..].fill(0.0);
+        den[..R].fill(0.0);
+        den[w - R..].fill(0.0);
+        // Value-or-zero and valid-or-not first (one select per pixel), then two plain convolutions.
+        let (rv, rm) = (&mut row_value[..], &mut row_valid[..]);
+        for ((x, a), b) in src.iter().zip(rv.iter_mut()).zip(rm.iter_mut()) {
+            let ok = !x.is_nan();
+            *a = if ok { *x } else { 0.0 };
+            *b = if ok { 1.0 } else { 0.0 };
+        }
+        let (rv, rm) = (&rv[..], &rm[..]);
+        let vt: [&[f32]; 5] = std::array::from_fn(|t| &rv[t..t + n]);
+        let mt: [&[f32]; 5] = std::array::from_fn(|t| &rm[t..t + n]);
+        for (i, (a, b)) in num[R..w - R].iter_mut().zip(&mut den[R..w - R]).enumerate() {
+            let (mut acc, mut wsum) = (0.0, 0.0);
+            for t in 0..5 {
+                acc += SMOOTH5[t] * vt[t][i];
+                wsum += SMOOTH5[t] * mt[t][i];
             }
-            *d = acc;
+            *a = acc;
+            *b = wsum;
         }
     }
-    out[..rv * w].fill(f32::NAN);
-    out[(h - rv) * w..].fill(f32::NAN);
-    for v in rv..h - rv {
-        let rows: [&[f32]; V] = std::array::from_fn(|t| &tmp[(v + t - rv) * w..(v + t - rv + 1) * w]);
-        for (i, d) in out[v * w..(v + 1) * w].iter_mut().enumerate() {
-            let mut acc = 0.0;
-            for t in 0..V {
-                acc += kv[t] * rows[t][i];
+    out[..R * w].fill(f32::NAN);
+    out[(h - R) * w..].fill(f32::NAN);
+    for v in R..h - R {
+        let nums: [&[f32]; 5] = std::array::from_fn(|t| &numerator[(v + t - R) * w..(v + t - R + 1) * w]);
+        let dens: [&[f32]; 5] = std::array::from_fn(|t| &weight[(v + t - R) * w..(v + t - R + 1) * w]);
+        for (i, o) in out[v * w..(v + 1) * w].iter_mut().enumerate() {
+            let (mut acc, mut wsum) = (0.0, 0.0);
+            for t in 0..5 {
+                acc += SMOOTH5[t] * nums[t][i];
+                wsum += SMOOTH5[t] * dens[t][i];
             }
-            *d = acc;
+            *o = if wsum >= 0.5 { acc / wsum } else { f32::NAN };
+        }
+    }
+}
+
+/// The central vertical difference `(f[v+1] - f[v-1]) / 2` of a w x h image; NaN on the first and last rows.
+pub fn vertical_derivative(input: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
+    out.resize(w * h, f32::NAN);
+    if h < 3 || input.len() != w * h {
+        out.fill(f32::NAN);
+        return;
+    }
+    out[..w].fill(f32::NAN);
+    out[(h - 1) * w..].fill(f32::NAN);
+    for v in 1..h - 1 {
+        let (up, down) = (&input[(v - 1) * w..v * w], &input[(v + 1) * w..(v + 2) * w]);
+        for ((o, a), b) in out[v * w..(v + 1) * w].iter_mut().zip(up).zip(down) {
+            *o = (b - a) * 0.5;
         }
     }
 }
 
 /// The 5-tap binomial kernel (a Gaussian of sigma about 1 px).
 pub const SMOOTH5: [f32; 5] = [0.0625, 0.25, 0.375, 0.25, 0.0625];
-
-/// [`SMOOTH5`] followed by the central difference `(f[k+1] - f[k-1]) / 2`, as one 7-tap kernel.
-pub fn smooth_then_derivative() -> [f32; 7] {
-    let mut k = [0.0; 7];
-    for (i, &c) in SMOOTH5.iter().enumerate() {
-        k[i] -= 0.5 * c; // f[k-1] term: tap i - 2 - 1
-        k[i + 2] += 0.5 * c; // f[k+1] term: tap i - 2 + 1
-    }
-    k
-}
 
 /// Per-pixel scratch of [`canny`], kept by the caller so frames reuse it.
 pub struct Buffers<'a> {
@@ -182,6 +211,18 @@ pub fn canny(
     }
 }
 
+/// The gradient direction at each of `pixels` (indices into the w-wide
+/// `image`, none on its border), as whole degrees in `0..180`: the normal
+/// angle of the edge through the pixel, as the Hough transform measures it.
+pub fn normal_angles(image: &[f32], w: usize, pixels: &[u32], out: &mut Vec<u8>) {
+    out.clear();
+    out.extend(pixels.iter().map(|&k| {
+        let (u, v) = (k as usize % w, k as usize / w);
+        let (gx, gy) = sobel(&image[(v - 1) * w..], &image[v * w..], &image[(v + 1) * w..], u);
+        (gy.atan2(gx).to_degrees().rem_euclid(180.0).round() as u32 % 180) as u8
+    }));
+}
+
 /// Sobel gradient / 8 at column `u` of the row `mid`, with the rows above and below.
 #[inline(always)]
 fn sobel(up: &[f32], mid: &[f32], down: &[f32], u: usize) -> (f32, f32) {
@@ -237,18 +278,23 @@ mod tests {
     }
 
     #[test]
-    fn the_fused_kernel_equals_smoothing_then_differencing() {
-        let (w, h) = (20, 20);
-        let image: Vec<f32> =
-            (0..w * h).map(|k| ((k % w) as f32 * 0.3).sin() + (k / w) as f32 * (k / w) as f32 * 0.01).collect();
-        let (mut t, mut a, mut b) = (Vec::new(), Vec::new(), Vec::new());
-        separable(&image, w, h, &SMOOTH5, &SMOOTH5, &mut t, &mut a);
-        separable(&image, w, h, &SMOOTH5, &smooth_then_derivative(), &mut t, &mut b);
-        for v in 3..h - 3 {
-            for u in 2..w - 2 {
-                let k = v * w + u;
-                assert!((b[k] - (a[k + w] - a[k - w]) / 2.0).abs() < 1e-5, "at {u},{v}");
+    fn smoothing_fills_isolated_holes_and_keeps_large_ones() {
+        let (w, h) = (30, 30);
+        let mut image: Vec<f32> = (0..w * h).map(|k| (k % w) as f32 * 0.1).collect();
+        image[10 * w + 10] = f32::NAN;
+        for v in 20..28 {
+            for u in 20..28 {
+                image[v * w + u] = f32::NAN;
             }
         }
+        let (mut scratch, mut out) = (HoleScratch::default(), Vec::new());
+        smooth_with_holes(&image, w, h, &mut scratch, &mut out);
+        // A linear ramp is kept exactly away from holes; the single hole is filled within the ramp's slope.
+        for u in 3..15 {
+            assert!((out[5 * w + u] - u as f32 * 0.1).abs() < 1e-5, "at {u}: {}", out[5 * w + u]);
+            assert!((out[10 * w + u] - u as f32 * 0.1).abs() < 0.06, "at {u}: {}", out[10 * w + u]);
+        }
+        assert!(out[24 * w + 24].is_nan(), "the middle of a large hole stays a hole");
+        assert!(out[w + 10].is_nan(), "the border is NaN");
     }
 }

@@ -7,7 +7,7 @@
 //! is long enough.
 
 /// A line segment in image coordinates \[px\].
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Segment {
     /// One end `(u, v)`.
     pub a: [f32; 2],
@@ -45,8 +45,13 @@ const VOTED: u8 = 2;
 /// Reusable accumulator and tables.
 #[derive(Debug, Default)]
 pub struct Hough {
-    accumulator: Vec<u16>,
-    trig: Vec<(f32, f32)>,
+    /// Votes per (theta, rho), saturating at 255: a bin is followed as soon as it reaches the threshold (at most 255), so counts beyond it never matter.
+    accumulator: Vec<u8>,
+    cos: Vec<f32>,
+    sin: Vec<f32>,
+    normals: Vec<u8>,
+    window: usize,
+    offset: f32,
     points: Vec<u32>,
     found: Vec<(f32, f32)>,
     rhos: usize,
@@ -54,28 +59,38 @@ pub struct Hough {
 
 impl Hough {
     /// Finds segments in `edges` (w x h, 1 = edge), which it consumes;
-    /// `pixels` lists the indices of its edge pixels.
+    /// `pixels` lists the indices of its edge pixels. With `normals` (each
+    /// pixel's edge normal angle in whole degrees, `0..180`, and a window in
+    /// degrees below 90), a pixel votes only for the angles within the window
+    /// of its own normal (O'Gorman and Clowes' gradient-directed voting),
+    /// which cuts the votes by `180 / (2 window + 1)` and the spurious peaks
+    /// with them; without, it votes at every angle.
     pub fn segments(
         &mut self,
         edges: &mut [u8],
         pixels: &[u32],
-        w: usize,
-        h: usize,
+        normals: Option<(&[u8], u32)>,
+        (w, h): (usize, usize),
         params: &HoughParams,
         out: &mut Vec<Segment>,
     ) {
         out.clear();
-        if self.trig.is_empty() {
-            self.trig = (0..THETAS)
-                .map(|t| {
-                    let a = (t as f32).to_radians();
-                    (a.cos(), a.sin())
-                })
-                .collect();
+        if self.cos.len() != THETAS {
+            self.cos = (0..THETAS).map(|t| (t as f32).to_radians().cos()).collect();
+            self.sin = (0..THETAS).map(|t| (t as f32).to_radians().sin()).collect();
         }
         // rho = u cos + v sin lies in (-w, diagonal) for theta in [0, 180).
         let offset = w as f32;
         self.rhos = w + (w as f32).hypot(h as f32).ceil() as usize + 2;
+        self.offset = offset;
+        self.window = THETAS / 2;
+        if let Some((normals, window_deg)) = normals.filter(|n| n.0.len() == pixels.len() && n.1 < 90) {
+            self.window = window_deg as usize;
+            self.normals.resize(w * h, 0);
+            for (&k, &n) in pixels.iter().zip(normals) {
+                self.normals[k as usize] = n;
+            }
+        }
         self.accumulator.clear();
         self.accumulator.resize(THETAS * self.rhos, 0);
         self.points.clear();
@@ -88,28 +103,43 @@ impl Hough {
             }
             edges[k] = VOTED;
             let (u, v) = ((k % w) as f32, (k / w) as f32);
-            // Three straight loops, the first and last vectorised: the bins,
-            // the votes, the most voted bin.
-            let mut bins = [0u32; THETAS];
-            for (t, (b, &(c, s))) in bins.iter_mut().zip(&self.trig).enumerate() {
-                *b = (t * self.rhos) as u32 + (u * c + v * s + offset + 0.5) as i32 as u32;
-            }
-            let mut votes = [0u16; THETAS];
-            for (n, &b) in votes.iter_mut().zip(&bins) {
-                let bin = &mut self.accumulator[b as usize];
-                *bin = bin.saturating_add(1);
-                *n = *bin;
-            }
-            let best_votes = votes.iter().copied().fold(0, u16::max);
-            let best = votes.iter().position(|&n| n == best_votes).unwrap_or(0);
+            let (best, best_votes) = self.vote(u, v, self.normal_of(k), true);
             if u32::from(best_votes) < params.threshold {
                 continue;
             }
-            let (c, s) = self.trig[best];
-            if let Some(seg) = self.follow(edges, w, h, (u, v), (-s, c), params, offset) {
+            let (c, s) = (self.cos[best], self.sin[best]);
+            if let Some(seg) = self.follow(edges, w, h, (u, v), (-s, c), params) {
                 out.push(seg);
             }
         }
+    }
+
+    /// The angle of a pixel's edge normal \[deg, 0..180\] when voting is
+    /// restricted to a window around it.
+    fn normal_of(&self, k: usize) -> Option<usize> {
+        (self.window < THETAS / 2).then(|| usize::from(self.normals[k]))
+    }
+
+    /// Adds (or withdraws) the votes of pixel `(u, v)`: at every angle, or
+    /// within `window` of its edge normal. Returns the most voted angle and its votes.
+    fn vote(&mut self, u: f32, v: f32, normal: Option<usize>, add: bool) -> (usize, u8) {
+        let offset = self.offset;
+        let (first, count) = match normal {
+            Some(n) => (n + THETAS - self.window, 2 * self.window + 1),
+            None => (0, THETAS),
+        };
+        let (mut best, mut best_votes) = (0, 0u8);
+        for j in 0..count {
+            let t = (first + j) % THETAS;
+            let r = (u * self.cos[t] + v * self.sin[t] + offset + 0.5) as i32 as usize;
+            let bin = &mut self.accumulator[t * self.rhos + r];
+            *bin = if add { bin.saturating_add(1) } else { bin.saturating_sub(1) };
+            if *bin > best_votes {
+                best_votes = *bin;
+                best = t;
+            }
+        }
+        (best, best_votes)
     }
 
     /// Follows the line through `start` with direction `dir` both ways
@@ -124,7 +154,6 @@ impl Hough {
         start: (f32, f32),
         dir: (f32, f32),
         params: &HoughParams,
-        offset: f32,
     ) -> Option<Segment> {
         let mut dir = dir;
         let mut found = std::mem::take(&mut self.found);
@@ -143,10 +172,7 @@ impl Hough {
             edges[idx] = 0;
             // Only pixels that voted hold votes to withdraw.
             if long && voted {
-                for (&(c, s), row) in self.trig.iter().zip(self.accumulator.chunks_exact_mut(self.rhos)) {
-                    let bin = &mut row[(x * c + y * s + offset + 0.5) as usize];
-                    *bin = bin.saturating_sub(1);
-                }
+                self.vote(x, y, self.normal_of(idx), false);
             }
         }
         self.found = found;
@@ -242,6 +268,13 @@ mod tests {
         }
     }
 
+    /// Distance of a point from the segment's line \[px\].
+    fn distance(line: &((f32, f32), (f32, f32)), u: f32, v: f32) -> f32 {
+        let ((x0, y0), (x1, y1)) = *line;
+        let (dx, dy) = (x1 - x0, y1 - y0);
+        ((u - x0) * dy - (v - y0) * dx).abs() / dx.hypot(dy)
+    }
+
     #[test]
     fn recovers_known_segments() {
         let (w, h) = (200, 150);
@@ -254,8 +287,19 @@ mod tests {
         let mut out = Vec::new();
         let params = HoughParams { threshold: 30, min_length_px: 30.0, max_gap_px: 3 };
         let pixels: Vec<u32> = (0..w * h).filter(|&k| edges[k] != 0).map(|k| k as u32).collect();
-        hough.segments(&mut edges, &pixels, w, h, &params, &mut out);
-        for (a, b) in truth {
+        let mut directed = edges.clone();
+        hough.segments(&mut edges, &pixels, None, (w, h), &params, &mut out);
+        // Gradient-directed voting, each pixel given the normal of its true line.
+        let normal_of = |k: u32| {
+            let (u, v) = ((k as usize % w) as f32, (k as usize / w) as f32);
+            let line = truth.iter().min_by(|x, y| distance(x, u, v).total_cmp(&distance(y, u, v))).unwrap();
+            let dir = (line.1 .0 - line.0 .0, line.1 .1 - line.0 .1);
+            ((dir.1.atan2(dir.0).to_degrees() + 90.0).rem_euclid(180.0).round() as u32 % 180) as u8
+        };
+        let normals: Vec<u8> = pixels.iter().map(|&k| normal_of(k)).collect();
+        let mut out_directed = Vec::new();
+        hough.segments(&mut directed, &pixels, Some((&normals, 10)), (w, h), &params, &mut out_directed);
+        for ((a, b), out) in truth.iter().flat_map(|&t| [(t, &out), (t, &out_directed)]) {
             let expected = Segment { a: [a.0, a.1], b: [b.0, b.1] };
             let found = out.iter().find(|s| {
                 let d = (s.angle_deg() - expected.angle_deg()).abs();

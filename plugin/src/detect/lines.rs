@@ -1,5 +1,5 @@
 //! Alg. 1 lines 5-6: merging collinear segments, the slope histogram, and the
-//! box of the largest set of vertically stacked lines.
+//! largest set of stacked lines with its bounding box.
 
 use super::hough::Segment;
 
@@ -43,47 +43,52 @@ fn try_merge(line: &Segment, s: &Segment, angle_deg: f32, offset_px: f32, gap_px
     Some(Segment { a: at(t0), b: at(t1) })
 }
 
-/// Alg. 1 line 6: the lines in the most frequent slope bin (`bin_deg` wide,
-/// weighted by length), with the neighbouring bins' lines that lie within
-/// one bin of its centre.
-pub fn dominant_slope(lines: &[Segment], bin_deg: f32) -> Vec<Segment> {
+/// Alg. 1 line 6: the slope histogram. Given each line's direction in
+/// degrees (modulo 180), returns for every non-empty `bin_deg`-wide bin,
+/// most populated first, the indices of the lines within one bin of its
+/// centre (so a direction on a bin border is not split in two).
+pub fn direction_groups(angles_deg: &[f64], bin_deg: f64) -> Vec<Vec<usize>> {
     let bins = (180.0 / bin_deg).ceil() as usize;
-    let mut weight = vec![0.0f32; bins];
-    let bin_of = |s: &Segment| ((s.angle_deg() / bin_deg) as usize).min(bins - 1);
-    for s in lines {
-        weight[bin_of(s)] += s.length();
+    let mut count = vec![0usize; bins];
+    let bin_of = |angle: f64| ((angle.rem_euclid(180.0) / bin_deg) as usize).min(bins - 1);
+    for &a in angles_deg {
+        count[bin_of(a)] += 1;
     }
-    let Some(best) = (0..bins).max_by(|&a, &b| weight[a].total_cmp(&weight[b])) else { return Vec::new() };
-    let centre = (best as f32 + 0.5) * bin_deg;
-    lines
-        .iter()
-        .filter(|s| {
-            let d = (s.angle_deg() - centre).abs();
-            d.min(180.0 - d) <= bin_deg
+    let mut order: Vec<usize> = (0..bins).filter(|&b| count[b] > 0).collect();
+    order.sort_by(|&a, &b| count[b].cmp(&count[a]));
+    order
+        .into_iter()
+        .map(|b| {
+            let centre = (b as f64 + 0.5) * bin_deg;
+            (0..angles_deg.len())
+                .filter(|&i| {
+                    let d = (angles_deg[i] - centre).rem_euclid(180.0);
+                    d.min(180.0 - d) <= bin_deg
+                })
+                .collect()
         })
-        .copied()
         .collect()
 }
 
-/// Alg. 1 line 5 (second part): keeps the largest set of lines that overlap
-/// one another's horizontal extent (stacked like step edges), and returns
-/// them with their bounding box `[u_min, v_min, u_max, v_max]`.
-pub fn stacked_set(lines: &[Segment]) -> (Vec<Segment>, [f32; 4]) {
-    let span = |s: &Segment| (s.a[0].min(s.b[0]), s.a[0].max(s.b[0]));
-    let overlaps = |a: &Segment, b: &Segment| {
-        let ((a0, a1), (b0, b1)) = (span(a), span(b));
-        a0.max(b0) < a1.min(b1)
-    };
-    let best = (0..lines.len()).max_by_key(|&i| lines.iter().filter(|o| overlaps(&lines[i], o)).count());
-    let Some(best) = best else { return (Vec::new(), [0.0; 4]) };
-    let set: Vec<Segment> = lines.iter().filter(|o| overlaps(&lines[best], o)).copied().collect();
+/// Alg. 1 line 5 (second part): the largest set of lines whose extents
+/// along the edge direction (`[lo, hi]` each) overlap one common line's, as
+/// step edges stacked one above the other do. Returns their indices.
+pub fn stacked_set(extents: &[(f64, f64)]) -> Vec<usize> {
+    let overlaps = |a: (f64, f64), b: (f64, f64)| a.0.max(b.0) < a.1.min(b.1);
+    let count = |i: usize| extents.iter().filter(|&&o| overlaps(extents[i], o)).count();
+    let Some(best) = (0..extents.len()).max_by_key(|&i| count(i)) else { return Vec::new() };
+    (0..extents.len()).filter(|&i| overlaps(extents[best], extents[i])).collect()
+}
+
+/// Bounding box `[u_min, v_min, u_max, v_max]` of segments \[px\].
+pub fn bounding_box<'a>(segments: impl IntoIterator<Item = &'a Segment>) -> [f32; 4] {
     let mut bbox = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
-    for s in &set {
+    for s in segments {
         for p in [s.a, s.b] {
             bbox = [bbox[0].min(p[0]), bbox[1].min(p[1]), bbox[2].max(p[0]), bbox[3].max(p[1])];
         }
     }
-    (set, bbox)
+    bbox
 }
 
 #[cfg(test)]
@@ -105,23 +110,19 @@ mod tests {
     }
 
     #[test]
-    fn the_histogram_keeps_the_dominant_direction() {
-        let lines = [seg([0.0, 0.0], [100.0, 2.0]), seg([0.0, 20.0], [90.0, 21.0]), seg([0.0, 0.0], [10.0, 60.0])];
-        let kept = dominant_slope(&lines, 5.0);
-        assert_eq!(kept.len(), 2);
-        assert!(kept.iter().all(|s| s.angle_deg() < 5.0));
+    fn the_histogram_puts_the_dominant_direction_first() {
+        // Two lines near 2 deg, one near 178 deg (the same direction modulo 180), one at 80 deg.
+        let groups = direction_groups(&[1.0, 3.0, 178.5, 80.0], 6.0);
+        assert_eq!(groups[0], vec![0, 1, 2]);
+        assert!(groups.contains(&vec![3]));
+        assert!(direction_groups(&[], 6.0).is_empty());
     }
 
     #[test]
     fn the_stacked_set_drops_lines_beside_it() {
-        let lines = [
-            seg([10.0, 0.0], [100.0, 0.0]),
-            seg([20.0, 20.0], [90.0, 20.0]),
-            seg([30.0, 40.0], [80.0, 40.0]),
-            seg([200.0, 50.0], [260.0, 50.0]),
-        ];
-        let (set, bbox) = stacked_set(&lines);
-        assert_eq!(set.len(), 3);
-        assert_eq!(bbox, [10.0, 0.0, 100.0, 40.0]);
+        let extents = [(0.1, 1.0), (0.2, 0.9), (0.3, 0.8), (2.0, 2.6)];
+        assert_eq!(stacked_set(&extents), vec![0, 1, 2]);
+        let segments = [seg([10.0, 0.0], [100.0, 0.0]), seg([30.0, 40.0], [80.0, 42.0])];
+        assert_eq!(bounding_box(&segments), [10.0, 0.0, 100.0, 42.0]);
     }
 }

@@ -29,15 +29,21 @@ pub struct DetectorConfig {
     /// Canny low threshold on the derivative of inverse depth \[1/m per px^2\]. Default
     /// `0.0008`: above the Kinect's disparity quantisation (1/348 per m) after smoothing.
     pub canny_low: f32,
-    /// Canny high threshold \[1/m per px^2\]. Default `0.0016`.
+    /// Canny high threshold \[1/m per px^2\]. Default `0.0010`.
     pub canny_high: f32,
     /// Edge pixels this close to a pixel with no reading are dropped \[px\]. Default `2`.
     pub boundary_px: usize,
-    /// Hough votes before a line is followed. Default `40`.
+    /// Hough votes before a line is followed, 1 to 255. Default `20`.
     pub hough_threshold: u32,
-    /// Shortest line segment \[px\]. Default `40`.
+    /// Each edge pixel votes only for line angles within this of its own
+    /// gradient direction \[deg\]; 90 or more votes at every angle, as the
+    /// plain transform does. Default `90`: on the simulated Kinect a window
+    /// of 15 deg loses 5 % of the detections (the Sobel direction of the
+    /// inverse depth's derivative scatters at far range) for 10 % of the time.
+    pub hough_window_deg: u32,
+    /// Shortest line segment \[px\]. Default `25`.
     pub min_line_px: f32,
-    /// Longest gap bridged in a segment \[px\]. Default `4`.
+    /// Longest gap bridged in a segment \[px\]. Default `8`.
     pub max_gap_px: u32,
     /// Collinear merge: direction tolerance \[deg\]. Default `3`.
     pub merge_angle_deg: f32,
@@ -45,8 +51,23 @@ pub struct DetectorConfig {
     pub merge_offset_px: f32,
     /// Collinear merge: largest gap between pieces \[px\]. Default `20`.
     pub merge_gap_px: f32,
-    /// Width of a slope-histogram bin \[deg\]. Default `6`.
-    pub slope_bin_deg: f32,
+    /// Width of a bin of the direction histogram \[deg\]. The histogram is
+    /// over each line's direction in the ground plane (from its 3D points and
+    /// gravity), where step edges are parallel whatever the perspective.
+    /// Default `6`.
+    pub direction_bin_deg: f64,
+    /// Two lines closer than this are one edge seen twice \[m\]. Default `0.04`.
+    pub same_edge_m: f64,
+    /// Smallest rise from one edge of a flight to the next \[m\]. Default
+    /// `0.04`; building codes start at 0.10 m, a missed edge only doubles it.
+    pub min_rise_m: f64,
+    /// Largest rise from one edge to the next \[m\]. Default `0.5`: two
+    /// steepest common risers (0.25 m), so that one missed edge does not break the flight.
+    pub max_rise_m: f64,
+    /// Smallest run (horizontal, across the edges) from one edge to the next \[m\]. Default `0.05`.
+    pub min_run_m: f64,
+    /// Largest run from one edge to the next \[m\]. Default `0.9`: two deep treads (0.45 m).
+    pub max_run_m: f64,
     /// Fewest lines that make a stairway. Default `3`.
     pub min_lines: usize,
     /// Steepest edge plane accepted \[deg\]; the robot's climbable limit or more. Default `55`.
@@ -63,16 +84,22 @@ pub struct DetectorConfig {
 impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
-            canny_low: 0.0008,
-            canny_high: 0.0016,
+            canny_low: 0.0005,
+            canny_high: 0.0010,
             boundary_px: 2,
-            hough_threshold: 40,
-            min_line_px: 40.0,
-            max_gap_px: 4,
+            hough_threshold: 20,
+            hough_window_deg: 90,
+            min_line_px: 25.0,
+            max_gap_px: 8,
             merge_angle_deg: 3.0,
             merge_offset_px: 3.0,
             merge_gap_px: 20.0,
-            slope_bin_deg: 6.0,
+            direction_bin_deg: 6.0,
+            same_edge_m: 0.04,
+            min_rise_m: 0.04,
+            max_rise_m: 0.5,
+            min_run_m: 0.05,
+            max_run_m: 0.9,
             min_lines: 3,
             max_pitch_deg: 55.0,
             min_pitch_deg: 15.0,
@@ -156,6 +183,31 @@ pub struct Stages {
     pub kept: Vec<Segment>,
 }
 
+/// Why the last frame gave no detection.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum Rejection {
+    /// The image is too small for the filters.
+    TooSmall,
+    /// Fewer than `min_lines` stacked lines in the dominant direction (Alg. 1 line 7).
+    TooFewLines {
+        /// Lines found.
+        lines: usize,
+    },
+    /// Too few of the lines are horizontal in 3D or have depth along them.
+    TooFewEdges {
+        /// Edges left.
+        edges: usize,
+    },
+    /// The edge plane's pitch is outside the accepted range (Alg. 1 line 11).
+    Pitch {
+        /// The pitch \[deg\].
+        pitch_deg: f64,
+    },
+    /// The edge points do not define a plane.
+    NoPlane,
+}
+
 /// Finds the edges of ascending steps in depth images.
 ///
 /// Keeps every per-pixel buffer between frames: after the first frame of a
@@ -164,14 +216,17 @@ pub struct Stages {
 pub struct StairEdgeDetector {
     config: DetectorConfig,
     inverse: Vec<f32>,
-    tmp: Vec<f32>,
+    holes: canny::HoleScratch,
+    smooth: Vec<f32>,
     magnitude: Vec<f32>,
     stack: Vec<u32>,
     edges: Vec<u8>,
     found: Vec<u32>,
+    normals: Vec<u8>,
     hough: hough::Hough,
     keep_stages: bool,
     stages: Stages,
+    rejection: Option<Rejection>,
 }
 
 impl StairEdgeDetector {
@@ -183,6 +238,9 @@ impl StairEdgeDetector {
         if !(config.canny_low > 0.0 && config.canny_high >= config.canny_low) {
             return bad("canny_low", &config.canny_low, "must be > 0 and at most canny_high");
         }
+        if !(1..=255).contains(&config.hough_threshold) {
+            return bad("hough_threshold", &config.hough_threshold, "must lie in 1..=255");
+        }
         if config.min_lines < 2 {
             return bad("min_lines", &config.min_lines, "must be at least 2");
         }
@@ -190,20 +248,23 @@ impl StairEdgeDetector {
         {
             return bad("max_pitch_deg", &config.max_pitch_deg, "must lie in (min_pitch_deg, 90)");
         }
-        if !(config.slope_bin_deg > 0.0 && config.min_line_px > 0.0) {
-            return bad("slope_bin_deg", &config.slope_bin_deg, "and min_line_px must be > 0");
+        if !(config.direction_bin_deg > 0.0 && config.min_line_px > 0.0) {
+            return bad("direction_bin_deg", &config.direction_bin_deg, "and min_line_px must be > 0");
         }
         Ok(Self {
             config,
             inverse: Vec::new(),
-            tmp: Vec::new(),
+            holes: canny::HoleScratch::default(),
+            smooth: Vec::new(),
             magnitude: Vec::new(),
             stack: Vec::new(),
             edges: Vec::new(),
             found: Vec::new(),
+            normals: Vec::new(),
             hough: hough::Hough::default(),
             keep_stages: false,
             stages: Stages::default(),
+            rejection: None,
         })
     }
 
@@ -224,6 +285,11 @@ impl StairEdgeDetector {
     /// [`StairEdgeDetector::keep_stages`] is on, the lines are always there.
     pub fn stages(&self) -> &Stages {
         &self.stages
+    }
+
+    /// Why the last frame gave no detection (`None` after a detection).
+    pub fn rejection(&self) -> Option<Rejection> {
+        self.rejection
     }
 
     /// Returns the stair edge points seen in `depth`, in the camera frame, or
@@ -247,6 +313,7 @@ impl StairEdgeDetector {
         let (w, h) = (depth.width() as usize, depth.height() as usize);
         self.stages.candidates.clear();
         self.stages.kept.clear();
+        self.rejection = Some(Rejection::TooSmall);
         if w < 16 || h < 16 {
             return Ok(None);
         }
@@ -256,19 +323,53 @@ impl StairEdgeDetector {
             min_length_px: self.config.min_line_px,
             max_gap_px: self.config.max_gap_px,
         };
-        self.hough.segments(&mut self.edges, &self.found, w, h, &params, &mut self.stages.candidates);
+        canny::normal_angles(&self.stages.canny_input, w, &self.found, &mut self.normals);
+        let normals = (self.config.hough_window_deg < 90).then_some((&self.normals[..], self.config.hough_window_deg));
+        self.hough.segments(&mut self.edges, &self.found, normals, (w, h), &params, &mut self.stages.candidates);
         let c = &self.config;
         let merged =
             lines::merge_collinear(&self.stages.candidates, c.merge_angle_deg, c.merge_offset_px, c.merge_gap_px);
-        let dominant = lines::dominant_slope(&merged, c.slope_bin_deg);
-        let (mut kept, bbox) = lines::stacked_set(&dominant);
-        kept.sort_by(|a, b| (a.a[1] + a.b[1]).total_cmp(&(b.a[1] + b.b[1])));
-        self.stages.kept.clone_from(&kept);
+        let ground = GroundFrame::new(&up);
+        let tilt_limit = c.max_edge_tilt_deg.to_radians().sin();
+        // Alg. 1 line 7 moved forward: every merged line gets its 3D points,
+        // so that direction and stacking are judged in 3D, where step edges
+        // are parallel, rather than in the image, where perspective fans them out.
+        let mut edges: Vec<Edge3> = merged
+            .iter()
+            .filter_map(|s| Edge3::measure(s, None, depth, camera))
+            .filter(|e| e.direction.dot(&up).abs() <= tilt_limit && e.projects_onto_its_segment(camera))
+            .collect();
+        merge_same_edges(&mut edges, c.same_edge_m);
+        // The slope histogram, then the largest stack: every direction bin's
+        // lines are stacked, and the bin with the largest stack wins (ties:
+        // the most populated bin, which comes first). The paper keeps the
+        // most populated bin alone, which loses a short flight to two long
+        // wall-floor lines.
+        let directions: Vec<f64> = edges.iter().map(|e| ground.azimuth_deg(&e.direction)).collect();
+        let mut best: Vec<usize> = Vec::new();
+        for group in lines::direction_groups(&directions, c.direction_bin_deg) {
+            let along = group.iter().map(|&i| &edges[i]).max_by(|a, b| a.length_m().total_cmp(&b.length_m()));
+            let Some(along) = along.map(|e| e.direction) else { continue };
+            let extents: Vec<(f64, f64)> = group.iter().map(|&i| edges[i].extent_along(&along)).collect();
+            let stack: Vec<usize> = lines::stacked_set(&extents).into_iter().map(|j| group[j]).collect();
+            if stack.len() > best.len() {
+                best = stack;
+            }
+        }
+        let kept: Vec<Edge3> = best.into_iter().map(|i| std::mem::take(&mut edges[i])).collect();
+        let mut kept = step_chain(kept, &up, c);
+        self.stages.kept.extend(kept.iter().map(|e| e.image));
         if kept.len() < c.min_lines {
+            self.rejection = Some(Rejection::TooFewLines { lines: kept.len() });
             return Ok(None);
         }
-        let window = c.overlap_window_only.then(|| overlap_window(&kept));
-        Ok(self.observe(&kept, bbox, window, depth, camera, &up))
+        if c.overlap_window_only {
+            let window = overlap_window(&self.stages.kept);
+            kept = kept.iter().filter_map(|e| Edge3::measure(&e.image, Some(window), depth, camera)).collect();
+        }
+        let observed = self.observe(kept, &up);
+        self.rejection = observed.as_ref().err().copied();
+        Ok(observed.ok())
     }
 
     /// Alg. 1 lines 2-3: Canny on the vertical derivative of smoothed inverse
@@ -277,15 +378,16 @@ impl StairEdgeDetector {
     fn prepare(&mut self, depth: &DepthImage, w: usize, h: usize) {
         self.inverse.clear();
         self.inverse.extend(depth.data().iter().map(|&z| if is_valid(z) { 1.0 / z } else { f32::NAN }));
+        canny::smooth_with_holes(&self.inverse, w, h, &mut self.holes, &mut self.smooth);
         let input = &mut self.stages.canny_input;
-        canny::separable(&self.inverse, w, h, &canny::SMOOTH5, &canny::smooth_then_derivative(), &mut self.tmp, input);
+        canny::vertical_derivative(&self.smooth, w, h, input);
         let (low, high) = (self.config.canny_low, self.config.canny_high);
         let buffers = canny::Buffers { magnitude: &mut self.magnitude, stack: &mut self.stack };
         canny::canny(input, w, h, (low, high), buffers, &mut self.edges, &mut self.found);
         if self.keep_stages {
             self.stages.edges.clone_from(&self.edges);
         }
-        remove_boundary(&mut self.edges, &mut self.found, depth, self.config.boundary_px);
+        remove_boundary(&mut self.edges, &mut self.found, &self.smooth, w, h, self.config.boundary_px);
         if self.keep_stages {
             self.stages.edges_inner.clone_from(&self.edges);
         } else {
@@ -294,55 +396,213 @@ impl StairEdgeDetector {
         }
     }
 
-    fn observe(
-        &self,
-        kept: &[Segment],
-        bbox: [f32; 4],
-        window: Option<(f32, f32)>,
-        depth: &DepthImage,
-        camera: &PinholeCamera,
-        up: &Vector3<f64>,
-    ) -> Option<EdgeObservation> {
-        let mut points = Vec::new();
-        let mut lines_out = Vec::new();
-        for s in kept {
-            let line_points = edge_points(s, window, depth, camera);
-            if line_points.len() < 10 {
-                continue;
-            }
-            let ends = [line_points[0], line_points[line_points.len() - 1]];
-            let dir = (ends[1] - ends[0]).normalize();
-            if dir.dot(up).abs() > self.config.max_edge_tilt_deg.to_radians().sin() {
-                continue; // not a horizontal edge
-            }
-            lines_out.push(EdgeLine { image: *s, ends_in_camera: ends, support: line_points.len() });
-            points.extend(line_points);
+    /// Alg. 1 lines 8-11: the plane through the kept edges and its pitch.
+    fn observe(&self, kept: Vec<Edge3>, up: &Vector3<f64>) -> Result<EdgeObservation, Rejection> {
+        if kept.len() < self.config.min_lines {
+            return Err(Rejection::TooFewEdges { edges: kept.len() });
         }
-        if lines_out.len() < self.config.min_lines {
-            return None;
-        }
-        let plane = Plane::fit(&points)?;
+        let bbox = lines::bounding_box(kept.iter().map(|e| &e.image));
+        let points: Vec<Point3<f64>> = kept.iter().flat_map(|e| e.points.iter().copied()).collect();
+        let plane = Plane::fit(&points).ok_or(Rejection::NoPlane)?;
         let pitch = plane.normal.dot(up).abs().clamp(0.0, 1.0).acos();
         let pitch_deg = pitch.to_degrees();
         if pitch_deg < self.config.min_pitch_deg || pitch_deg > self.config.max_pitch_deg {
-            return None;
+            return Err(Rejection::Pitch { pitch_deg });
         }
-        Some(EdgeObservation { points_in_camera: points, lines: lines_out, plane, pitch_rad: pitch, bbox_px: bbox })
+        let lines = kept
+            .into_iter()
+            .map(|e| EdgeLine { image: e.image, ends_in_camera: e.ends, support: e.points.len() })
+            .collect();
+        Ok(EdgeObservation { points_in_camera: points, lines, plane, pitch_rad: pitch, bbox_px: bbox })
     }
 }
 
-/// Alg. 1 line 3: drops the edge pixels within `radius` of a pixel with no
-/// reading or of the image border, from the mask and from the pixel list.
-fn remove_boundary(edges: &mut [u8], found: &mut Vec<u32>, depth: &DepthImage, radius: usize) {
-    let (w, h) = (depth.width() as usize, depth.height() as usize);
-    let data = depth.data();
+/// The ground plane's axes in the camera frame, from the up direction.
+struct GroundFrame {
+    east: Vector3<f64>,
+    north: Vector3<f64>,
+}
+
+impl GroundFrame {
+    fn new(up: &Vector3<f64>) -> Self {
+        // The camera's optical axis laid flat, or its x axis when it looks straight up or down.
+        let flat = |v: Vector3<f64>| (v - up * v.dot(up)).try_normalize(1e-6);
+        let east = flat(Vector3::z()).or_else(|| flat(Vector3::x())).unwrap_or_else(Vector3::x);
+        Self { north: up.cross(&east), east }
+    }
+
+    /// Direction of a line in the ground plane, modulo 180 \[deg\].
+    fn azimuth_deg(&self, direction: &Vector3<f64>) -> f64 {
+        direction.dot(&self.north).atan2(direction.dot(&self.east)).to_degrees().rem_euclid(180.0)
+    }
+}
+
+/// A candidate edge with its 3D points.
+#[derive(Clone, Debug, Default)]
+struct Edge3 {
+    image: Segment,
+    points: Vec<Point3<f64>>,
+    centroid: Point3<f64>,
+    direction: Vector3<f64>,
+    ends: [Point3<f64>; 2],
+}
+
+impl Edge3 {
+    /// The 3D points along `s` and the line through them, or `None` with
+    /// fewer than 10 points. Points more than 5 cm off the first fit (depth
+    /// from beside the edge) are dropped and the line refit.
+    fn measure(s: &Segment, window: Option<(f32, f32)>, depth: &DepthImage, camera: &PinholeCamera) -> Option<Self> {
+        let mut edge = Self::fit(*s, edge_points(s, window, depth, camera))?;
+        let before = edge.points.len();
+        let (centroid, direction) = (edge.centroid, edge.direction);
+        edge.points.retain(|p| {
+            let d = p - centroid;
+            (d - direction * d.dot(&direction)).norm() <= 0.05
+        });
+        if edge.points.len() == before {
+            Some(edge)
+        } else {
+            Self::fit(*s, edge.points)
+        }
+    }
+
+    /// The line through `points` (at least 10).
+    fn fit(image: Segment, points: Vec<Point3<f64>>) -> Option<Self> {
+        if points.len() < 10 {
+            return None;
+        }
+        let (centroid, direction) = principal_axis(&points)?;
+        let t = |p: &Point3<f64>| (p - centroid).dot(&direction);
+        let lo = points.iter().map(t).fold(f64::INFINITY, f64::min);
+        let hi = points.iter().map(t).fold(f64::NEG_INFINITY, f64::max);
+        let ends = [centroid + direction * lo, centroid + direction * hi];
+        Some(Self { image, points, centroid, direction, ends })
+    }
+
+    /// Whether the 3D line lies along its image segment: its ends project
+    /// within 4 px of the segment's line, at least half its length apart. A
+    /// segment whose depth jumps between a near and a far surface gives points
+    /// strung along the viewing ray, which project to almost one pixel.
+    fn projects_onto_its_segment(&self, camera: &PinholeCamera) -> bool {
+        let (Some(p), Some(q)) = (camera.project(&self.ends[0]), camera.project(&self.ends[1])) else { return false };
+        let s = &self.image;
+        let length = f64::from(s.length()).max(1e-9);
+        let (dx, dy) = (f64::from(s.b[0] - s.a[0]) / length, f64::from(s.b[1] - s.a[1]) / length);
+        let across = |x: f64, y: f64| ((x - f64::from(s.a[0])) * dy - (y - f64::from(s.a[1])) * dx).abs();
+        across(p.0, p.1) <= 4.0 && across(q.0, q.1) <= 4.0 && (q.0 - p.0).hypot(q.1 - p.1) >= 0.5 * length
+    }
+
+    fn length_m(&self) -> f64 {
+        (self.ends[1] - self.ends[0]).norm()
+    }
+
+    /// The extent of the edge along a unit direction \[m\].
+    fn extent_along(&self, along: &Vector3<f64>) -> (f64, f64) {
+        let (a, b) = (self.ends[0].coords.dot(along), self.ends[1].coords.dot(along));
+        (a.min(b), a.max(b))
+    }
+}
+
+/// The edges that form a flight: the longest chain in which each edge,
+/// from the bottom, lies higher by `min_rise_m..=max_rise_m` and farther
+/// (along the ground direction across the edges) by `min_run_m..=max_run_m`
+/// than the one before, as step nosings do. Lines stacked in a vertical
+/// plane (a railing's bars, a shelf's boards, the two edges of one bar) or
+/// one behind the other at one height form no such chain. Both directions
+/// across the edges are tried. Returned top first.
+fn step_chain(edges: Vec<Edge3>, up: &Vector3<f64>, c: &DetectorConfig) -> Vec<Edge3> {
+    let Some(longest) = edges.iter().max_by(|a, b| a.length_m().total_cmp(&b.length_m())) else { return edges };
+    let Some(across) = up.cross(&longest.direction).try_normalize(1e-9) else { return Vec::new() };
+    let mut order: Vec<usize> = (0..edges.len()).collect();
+    let height = |i: usize| edges[i].centroid.coords.dot(up);
+    order.sort_by(|&a, &b| height(a).total_cmp(&height(b)));
+    let mut best: Vec<usize> = Vec::new();
+    for sign in [1.0, -1.0] {
+        let run = |i: usize| sign * edges[i].centroid.coords.dot(&across);
+        let links = |i: usize, j: usize| {
+            let (rise, dist) = (height(j) - height(i), run(j) - run(i));
+            (c.min_rise_m..=c.max_rise_m).contains(&rise) && (c.min_run_m..=c.max_run_m).contains(&dist)
+        };
+        // Longest path in the DAG of links, by height order.
+        let n = order.len();
+        let mut length = vec![1usize; n];
+        let mut previous = vec![usize::MAX; n];
+        for j in 0..n {
+            for i in 0..j {
+                if links(order[i], order[j]) && length[i] + 1 > length[j] {
+                    length[j] = length[i] + 1;
+                    previous[j] = i;
+                }
+            }
+        }
+        let Some(mut at) = (0..n).max_by_key(|&j| length[j]) else { continue };
+        if length[at] > best.len() {
+            best.clear();
+            loop {
+                best.push(order[at]);
+                if previous[at] == usize::MAX {
+                    break;
+                }
+                at = previous[at];
+            }
+        }
+    }
+    let mut edges: Vec<Option<Edge3>> = edges.into_iter().map(Some).collect();
+    best.iter().filter_map(|&i| edges[i].take()).collect()
+}
+
+/// Centroid and principal direction of a point set.
+fn principal_axis(points: &[Point3<f64>]) -> Option<(Point3<f64>, Vector3<f64>)> {
+    let (centroid, cov) = plane::scatter(points);
+    let eigen = cov.symmetric_eigen();
+    let (i, _) = eigen.eigenvalues.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
+    let direction = eigen.eigenvectors.column(i).into_owned().try_normalize(1e-12)?;
+    Some((centroid, direction))
+}
+
+/// Joins edges that are one physical edge seen twice (the two Canny edges on
+/// either side of a depth jump, or pieces the image merge missed): parallel
+/// within 5 deg, and each one's centroid within `distance_m` of the other's
+/// line. The joined edge keeps the longer one's image segment.
+fn merge_same_edges(edges: &mut Vec<Edge3>, distance_m: f64) {
+    edges.sort_by_key(|e| std::cmp::Reverse(e.points.len()));
+    let mut out: Vec<Edge3> = Vec::with_capacity(edges.len());
+    let cos_limit = 5f64.to_radians().cos();
+    let off = |e: &Edge3, p: &Point3<f64>| {
+        let d = p - e.centroid;
+        (d - e.direction * d.dot(&e.direction)).norm()
+    };
+    'next: for e in edges.drain(..) {
+        for o in out.iter_mut() {
+            if o.direction.dot(&e.direction).abs() >= cos_limit
+                && off(o, &e.centroid) <= distance_m
+                && off(&e, &o.centroid) <= distance_m
+            {
+                let mut points = std::mem::take(&mut o.points);
+                points.extend_from_slice(&e.points);
+                let image = o.image;
+                *o = Edge3::fit(image, points).unwrap_or_default();
+                continue 'next;
+            }
+        }
+        out.push(e);
+    }
+    *edges = out;
+}
+
+/// Alg. 1 line 3: drops the edge pixels within `radius` of a hole in the
+/// smoothed inverse depth `smooth` (NaN, where real holes are; isolated
+/// dropouts were filled) or of the image border, from the mask and from the
+/// pixel list.
+fn remove_boundary(edges: &mut [u8], found: &mut Vec<u32>, smooth: &[f32], w: usize, h: usize, radius: usize) {
+    let data = smooth;
     found.retain(|&k| {
         let k = k as usize;
         let (u, v) = (k % w, k / w);
         let inside = u >= radius && v >= radius && u + radius < w && v + radius < h;
         let keep = inside
             && (v - radius..=v + radius)
-                .all(|vv| data[vv * w + u - radius..=vv * w + u + radius].iter().all(|&z| is_valid(z)));
+                .all(|vv| data[vv * w + u - radius..=vv * w + u + radius].iter().all(|z| !z.is_nan()));
         if !keep {
             edges[k] = 0;
         }

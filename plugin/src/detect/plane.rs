@@ -18,13 +18,7 @@ impl Plane {
         if points.len() < 3 {
             return None;
         }
-        let n = points.len() as f64;
-        let centroid = Point3::from(points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n);
-        let mut cov = Matrix3::zeros();
-        for p in points {
-            let d = p - centroid;
-            cov += d * d.transpose();
-        }
+        let (centroid, cov) = scatter(points);
         let eigen = cov.symmetric_eigen();
         let (i, _) = eigen.eigenvalues.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
         let normal = eigen.eigenvectors.column(i).into_owned().try_normalize(1e-12)?;
@@ -35,6 +29,19 @@ impl Plane {
     pub fn distance(&self, p: &Point3<f64>) -> f64 {
         self.normal.dot(&(p - self.centroid))
     }
+}
+
+/// The centroid of a point set and its scatter matrix (the sum of the outer
+/// products of the offsets from the centroid).
+pub fn scatter(points: &[Point3<f64>]) -> (Point3<f64>, Matrix3<f64>) {
+    let n = points.len().max(1) as f64;
+    let centroid = Point3::from(points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n);
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = p - centroid;
+        cov += d * d.transpose();
+    }
+    (centroid, cov)
 }
 
 #[cfg(test)]
