@@ -4,6 +4,7 @@
 //! planning); this crate is the glue around them.
 
 pub mod building;
+pub mod eval;
 pub mod pcd;
 pub mod picture;
 pub mod record;

@@ -12,6 +12,7 @@ use stairway::record;
 use stairway::sim::{SimConfig, Simulation};
 
 mod detect;
+mod evaluate;
 
 /// Stairway: finds, models and plans over ascending stairways in depth
 /// imagery. With no command, runs the demo on the bundled two-floor office.
@@ -28,6 +29,8 @@ enum Command {
     Sim(SimArgs),
     /// Runs the stair edge detector (Algorithm 1) alone over a recording.
     Detect(DetectArgs),
+    /// The paper's evaluation (Table I, Fig. 5): `paper-trials`, or a simulated recording with `truth.json`.
+    Eval(evaluate::EvalArgs),
     /// Runs the demo: simulates the bundled two-floor office.
     Demo {
         /// Output folder.
@@ -95,6 +98,7 @@ fn main() -> Result<()> {
     match cli.command {
         Some(Command::Sim(args)) => sim(&args),
         Some(Command::Detect(args)) => detect::run(&args),
+        Some(Command::Eval(args)) => evaluate::run(&args),
         Some(Command::Demo { out }) => demo(&out),
         None => demo(Path::new("out/demo")),
     }

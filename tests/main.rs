@@ -5,6 +5,7 @@
 
 mod buildings;
 mod detect;
+mod model;
 mod real_data;
 mod sim;
 mod sim_recording;

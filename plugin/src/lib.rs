@@ -22,3 +22,6 @@ pub mod detect;
 pub use camera::{CameraError, PinholeCamera};
 pub use depth::{DepthError, DepthImage};
 pub use detect::{DetectorConfig, EdgeObservation, Rejection, StairEdgeDetector};
+pub mod model;
+
+pub use model::{ModelConfig, StairwayModel, StairwayTracker};

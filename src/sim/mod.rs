@@ -155,6 +155,7 @@ pub struct Simulation {
     true_base: Vec<BasePose>,
     odom_base: Vec<BasePose>,
     base_from_camera: Isometry3<f64>,
+    floor_z: f64,
 }
 
 impl Simulation {
@@ -212,7 +213,7 @@ impl Simulation {
             .collect();
         let renderer = Renderer::new(&solids);
         let base_from_camera = config.mount.base_from_camera();
-        Ok(Self { config, solids, renderer, truth, true_base, odom_base, base_from_camera })
+        Ok(Self { config, solids, renderer, truth, true_base, odom_base, base_from_camera, floor_z })
     }
 
     /// Number of frames.
@@ -253,6 +254,11 @@ impl Simulation {
     /// `base_from_camera` of the mount.
     pub fn base_from_camera(&self) -> Isometry3<f64> {
         self.base_from_camera
+    }
+
+    /// Height of the floor the robot drives on \[m\].
+    pub fn floor_z(&self) -> f64 {
+        self.floor_z
     }
 
     /// Time stamp of frame `index` \[s\].

@@ -1,0 +1,598 @@
+//! Stairway tracking and modeling (Delmerico et al. 2013, Section II-C and
+//! Algorithm 2): detector observations plus camera poses in, one model per
+//! stairway out.
+//!
+//! Each observation is moved into the map frame and joins the stairway whose
+//! tracked centroid lies within [`ModelConfig::join_distance_m`], or starts a
+//! new one. A stairway's edge points are aggregated on a voxel grid, and
+//! every [`ModelConfig::refit_every`] observations it is refit: statistical
+//! outlier removal, a RANSAC plane, the bounding box in the plane's
+//! direction, the step edges in the cross-section, and a lattice fit of the
+//! edges for the step height and depth ([`steps`]). A stairway is reported
+//! once it has [`ModelConfig::min_observations`]; two that come to lie within
+//! the join distance are merged.
+
+pub mod outliers;
+pub mod ransac;
+pub mod steps;
+pub mod voxel;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::detect::EdgeObservation;
+use steps::EdgeCluster;
+use voxel::VoxelGrid;
+
+/// Parameters of tracking and modeling. Every field has a default; unknown keys are an error.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelConfig {
+    /// An observation whose centroid lies this close to a stairway's joins it \[m\]. Default `2.0` (the paper's).
+    pub join_distance_m: f64,
+    /// Refit a stairway every this many observations. Default `5` (the paper's k).
+    pub refit_every: usize,
+    /// Observations before a stairway is reported. Default `3`: a false detection seen once never is.
+    pub min_observations: usize,
+    /// Voxel side of the aggregate \[m\]. Default `0.01`.
+    pub voxel_m: f64,
+    /// Statistical outlier removal: neighbours per voxel. Default `8`.
+    pub outlier_neighbours: usize,
+    /// Statistical outlier removal: standard deviations above the mean that make an outlier. Default `1.0`.
+    pub outlier_std_ratio: f64,
+    /// RANSAC: largest distance of an inlier from the plane \[m\]. Default `0.04`.
+    pub ransac_threshold_m: f64,
+    /// RANSAC: hypotheses. Default `200`.
+    pub ransac_iterations: usize,
+    /// Cross-section grid cell: points in touching cells are one edge \[m\]. Default `0.02`.
+    pub cluster_cell_m: f64,
+    /// An edge cluster needs at least this fraction of the points a full-width
+    /// edge of the model would hold (width / voxel). Default `0.25`.
+    pub edge_support_width_fraction: f64,
+    /// An edge cluster needs at least this fraction of the aggregate's points. Default `0.01`.
+    pub edge_support_aggregate_fraction: f64,
+    /// Edges lower than this above the floor are not step edges \[m\]. Default `0.05`:
+    /// half the lowest riser building codes allow.
+    pub min_edge_height_m: f64,
+    /// Refits whose parameters must agree before the model is converged. Default `3`.
+    pub converge_refits: usize,
+    /// Convergence: largest change of step height and depth over those refits \[m\]. Default `0.003`.
+    pub converge_step_m: f64,
+    /// Convergence: largest change of width \[m\]. Default `0.02`.
+    pub converge_width_m: f64,
+    /// Convergence: largest change of pitch \[deg\]. Default `0.5`.
+    pub converge_pitch_deg: f64,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            join_distance_m: 2.0,
+            refit_every: 5,
+            min_observations: 3,
+            voxel_m: 0.01,
+            outlier_neighbours: 8,
+            outlier_std_ratio: 1.0,
+            ransac_threshold_m: 0.04,
+            ransac_iterations: 200,
+            cluster_cell_m: 0.02,
+            edge_support_width_fraction: 0.25,
+            edge_support_aggregate_fraction: 0.01,
+            min_edge_height_m: 0.05,
+            converge_refits: 3,
+            converge_step_m: 0.003,
+            converge_width_m: 0.02,
+            converge_pitch_deg: 0.5,
+        }
+    }
+}
+
+/// A model config value out of its range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("model config: {key} = {value} {reason}")]
+pub struct ModelConfigError {
+    /// The key.
+    pub key: &'static str,
+    /// The value.
+    pub value: String,
+    /// What is wrong.
+    pub reason: &'static str,
+}
+
+impl ModelConfig {
+    /// Checks every value.
+    pub fn validate(&self) -> Result<(), ModelConfigError> {
+        let bad = |key, value: &dyn std::fmt::Display, reason| {
+            Err(ModelConfigError { key, value: value.to_string(), reason })
+        };
+        let positive = [
+            ("join_distance_m", self.join_distance_m),
+            ("voxel_m", self.voxel_m),
+            ("ransac_threshold_m", self.ransac_threshold_m),
+            ("cluster_cell_m", self.cluster_cell_m),
+            ("outlier_std_ratio", self.outlier_std_ratio),
+        ];
+        for (key, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, &v, "must be a positive number");
+            }
+        }
+        if self.voxel_m < 0.001 {
+            return bad("voxel_m", &self.voxel_m, "must be at least 0.001");
+        }
+        for (key, v) in [("refit_every", self.refit_every), ("min_observations", self.min_observations)] {
+            if v == 0 {
+                return bad(key, &v, "must be at least 1");
+            }
+        }
+        if self.outlier_neighbours == 0 || self.ransac_iterations == 0 {
+            return bad("outlier_neighbours", &self.outlier_neighbours, "and ransac_iterations must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// Which estimate of step height and depth a model returns.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepEstimate {
+    /// The least-squares fit of the whole lattice of edges (three or more edges).
+    Lattice,
+    /// The paper's mean of adjacent differences (only two edges).
+    Differences,
+}
+
+/// Standard errors of a model's parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StdErrors {
+    /// Step height \[m\].
+    pub step_height_m: f64,
+    /// Step depth \[m\].
+    pub step_depth_m: f64,
+    /// Width \[m\].
+    pub width_m: f64,
+    /// Pitch \[deg\].
+    pub pitch_deg: f64,
+}
+
+/// A stairway: the inclined plane in its bounding box, with its steps, in the map frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StairwayModel {
+    /// Stable id.
+    pub id: usize,
+    /// Observations aggregated.
+    pub observations: usize,
+    /// Centre of the flight: midway between the first and last edge, centred across \[m\].
+    pub centroid_m: [f64; 3],
+    /// Vertical rise H = steps x h, width W, horizontal run D = (steps - 1) x d \[m\].
+    pub size_m: [f64; 3],
+    /// Direction of ascent in the map's XY plane \[rad\].
+    pub yaw_rad: f64,
+    /// Pitch of the flight \[deg\].
+    pub pitch_deg: f64,
+    /// Step height h \[m\].
+    pub step_height_m: f64,
+    /// Step depth d \[m\].
+    pub step_depth_m: f64,
+    /// Steps: the highest edge's index on the lattice, counted from the floor.
+    pub step_count: u32,
+    /// Foot of the flight, on the lower floor \[m\].
+    pub bottom_m: [f64; 3],
+    /// Head of the flight, at the last edge on the upper floor \[m\].
+    pub top_m: [f64; 3],
+    /// The edge plane, upward normal.
+    pub plane_normal: [f64; 3],
+    /// The step edges, lowest first, each `[one end, other end]` \[m\].
+    pub edges_m: Vec<[[f64; 3]; 2]>,
+    /// Which estimate h and d are.
+    pub estimate: StepEstimate,
+    /// The paper's estimate (mean adjacent differences), for comparison `[h, d]` \[m\].
+    pub differences_m: Option<[f64; 2]>,
+    /// Standard errors.
+    pub std_error: StdErrors,
+    /// The parameters have been stable over the last refits.
+    pub converged: bool,
+    /// Voxels in the aggregate.
+    pub voxels: usize,
+    /// Voxels left after outlier removal and RANSAC.
+    pub inliers: usize,
+}
+
+impl StairwayModel {
+    /// Width W \[m\].
+    pub fn width_m(&self) -> f64 {
+        self.size_m[1]
+    }
+}
+
+/// One tracked stairway.
+#[derive(Clone, Debug)]
+pub struct Stairway {
+    id: usize,
+    grid: VoxelGrid,
+    observations: usize,
+    since_refit: usize,
+    centroid_sum: Vector3<f64>,
+    floor_sum: f64,
+    model: Option<StairwayModel>,
+    history: Vec<[f64; 4]>,
+}
+
+impl Stairway {
+    fn new(id: usize, voxel_m: f64) -> Self {
+        Self {
+            id,
+            grid: VoxelGrid::new(voxel_m),
+            observations: 0,
+            since_refit: 0,
+            centroid_sum: Vector3::zeros(),
+            floor_sum: 0.0,
+            model: None,
+            history: Vec::new(),
+        }
+    }
+
+    /// Stable id.
+    pub fn id(&self) -> usize {
+        self.id
+    }
+
+    /// Observations so far.
+    pub fn observations(&self) -> usize {
+        self.observations
+    }
+
+    /// The aggregate.
+    pub fn grid(&self) -> &VoxelGrid {
+        &self.grid
+    }
+
+    /// The latest model, if a refit has succeeded.
+    pub fn model(&self) -> Option<&StairwayModel> {
+        self.model.as_ref()
+    }
+
+    /// Where observations of this stairway are centred: the model's centroid, else their mean \[m\].
+    pub fn tracked_centroid(&self) -> Point3<f64> {
+        match &self.model {
+            Some(m) => Point3::from(m.centroid_m),
+            None => Point3::from(self.centroid_sum / self.observations.max(1) as f64),
+        }
+    }
+
+    fn floor_z(&self) -> f64 {
+        self.floor_sum / self.observations.max(1) as f64
+    }
+}
+
+/// Turns detector observations and camera poses into stairway models.
+#[derive(Clone, Debug)]
+pub struct StairwayTracker {
+    config: ModelConfig,
+    next_id: usize,
+    stairways: Vec<Stairway>,
+}
+
+impl StairwayTracker {
+    /// A tracker with `config`, checked.
+    pub fn new(config: ModelConfig) -> Result<Self, ModelConfigError> {
+        config.validate()?;
+        Ok(Self { config, next_id: 0, stairways: Vec::new() })
+    }
+
+    /// The config.
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// Adds one frame's observation, seen with the camera at
+    /// `map_from_camera` while the robot stood on the floor at height
+    /// `floor_z_m` (the bottom of an ascending flight). Returns the id of the
+    /// stairway it joined or started. Refits that stairway every
+    /// `refit_every` observations.
+    pub fn observe(
+        &mut self,
+        observation: &EdgeObservation,
+        map_from_camera: &Isometry3<f64>,
+        floor_z_m: f64,
+    ) -> usize {
+        let centroid = map_from_camera * observation.centroid_in_camera();
+        let join = self.config.join_distance_m;
+        let nearest = self
+            .stairways
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (i, (s.tracked_centroid() - centroid).norm()))
+            .filter(|(_, d)| *d <= join)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i);
+        let index = match nearest {
+            Some(i) => i,
+            None => {
+                self.stairways.push(Stairway::new(self.next_id, self.config.voxel_m));
+                self.next_id += 1;
+                self.stairways.len() - 1
+            }
+        };
+        let s = &mut self.stairways[index];
+        s.grid.insert(observation.points_in_camera.iter().map(|p| map_from_camera * p));
+        s.observations += 1;
+        s.since_refit += 1;
+        s.centroid_sum += centroid.coords;
+        s.floor_sum += floor_z_m;
+        let id = s.id;
+        if s.since_refit >= self.config.refit_every {
+            self.refit(index);
+            self.merge_overlapping();
+        }
+        id
+    }
+
+    /// Refits every stairway that has observations since its last refit (at the end of a run).
+    pub fn refit_all(&mut self) {
+        for i in 0..self.stairways.len() {
+            if self.stairways[i].since_refit > 0 {
+                self.refit(i);
+            }
+        }
+        self.merge_overlapping();
+    }
+
+    /// Every tracked stairway, reported or not.
+    pub fn tracked(&self) -> &[Stairway] {
+        &self.stairways
+    }
+
+    /// The models of the stairways with enough observations.
+    pub fn stairways(&self) -> Vec<&StairwayModel> {
+        self.stairways
+            .iter()
+            .filter(|s| s.observations >= self.config.min_observations)
+            .filter_map(|s| s.model.as_ref())
+            .collect()
+    }
+
+    fn refit(&mut self, index: usize) {
+        let config = self.config.clone();
+        let s = &mut self.stairways[index];
+        s.since_refit = 0;
+        let fitted = fit_model(&s.grid, s.floor_z(), &config, s.id as u64);
+        let Some(mut model) = fitted else { return };
+        model.id = s.id;
+        model.observations = s.observations;
+        s.history.push([model.step_height_m, model.step_depth_m, model.width_m(), model.pitch_deg]);
+        let n = config.converge_refits.max(1);
+        let recent = &s.history[s.history.len().saturating_sub(n)..];
+        let spread = |k: usize| {
+            let (lo, hi) =
+                recent.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| (a.min(h[k]), b.max(h[k])));
+            hi - lo
+        };
+        model.converged = recent.len() >= n
+            && spread(0) <= config.converge_step_m
+            && spread(1) <= config.converge_step_m
+            && spread(2) <= config.converge_width_m
+            && spread(3) <= config.converge_pitch_deg;
+        s.model = Some(model);
+    }
+
+    /// Merges stairways whose models lie within the join distance of each other.
+    fn merge_overlapping(&mut self) {
+        loop {
+            let mut pair = None;
+            'search: for i in 0..self.stairways.len() {
+                for j in i + 1..self.stairways.len() {
+                    let (a, b) = (&self.stairways[i], &self.stairways[j]);
+                    if a.model.is_some()
+                        && b.model.is_some()
+                        && (a.tracked_centroid() - b.tracked_centroid()).norm() <= self.config.join_distance_m
+                    {
+                        pair = Some((i, j));
+                        break 'search;
+                    }
+                }
+            }
+            let Some((i, j)) = pair else { return };
+            let absorbed = self.stairways.remove(j);
+            let keep = &mut self.stairways[i];
+            keep.grid.absorb(&absorbed.grid);
+            keep.observations += absorbed.observations;
+            keep.centroid_sum += absorbed.centroid_sum;
+            keep.floor_sum += absorbed.floor_sum;
+            keep.history.clear();
+            self.refit(i);
+        }
+    }
+}
+
+/// Algorithm 2 on one aggregate: the model, or `None` when it shows no flight
+/// (no plane, or fewer than two edges).
+pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64) -> Option<StairwayModel> {
+    let cells = grid.centroids();
+    let indices: Vec<[i64; 3]> = cells.iter().map(|(i, _)| *i).collect();
+    let keep = outliers::keep_inliers(&indices, config.outlier_neighbours, config.outlier_std_ratio);
+    let points: Vec<Point3<f64>> = cells.iter().zip(&keep).filter(|(_, &k)| k).map(|((_, p), _)| *p).collect();
+    let (plane, inliers) = ransac::fit_plane(&points, config.ransac_threshold_m, config.ransac_iterations, seed)?;
+    let points: Vec<Point3<f64>> = points.iter().zip(&inliers).filter(|(_, &k)| k).map(|(p, _)| *p).collect();
+    let up = Vector3::z();
+    let normal = if plane.normal.z < 0.0 { -plane.normal } else { plane.normal };
+    // The plane rises along -(its normal's horizontal part).
+    let ascent = Vector3::new(-normal.x, -normal.y, 0.0).try_normalize(1e-6)?;
+    let across = up.cross(&ascent);
+    let local: Vec<[f64; 3]> = points.iter().map(|p| [p.coords.dot(&ascent), p.z, p.coords.dot(&across)]).collect();
+    // Support: a fraction of a full-width edge, from the points' own extent across.
+    let mut t: Vec<f64> = local.iter().map(|p| p[2]).collect();
+    t.sort_by(f64::total_cmp);
+    let rough_width = if t.is_empty() { 0.0 } else { t[(t.len() - 1) * 98 / 100] - t[(t.len() - 1) * 2 / 100] };
+    let min_support = (config.edge_support_width_fraction * rough_width / config.voxel_m)
+        .max(config.edge_support_aggregate_fraction * points.len() as f64)
+        .max(5.0) as usize;
+    // Step edges stand a riser or more above the floor: a line on the floor
+    // (the foot of the first riser, a wall's foot along the same line) is none.
+    let edges: Vec<EdgeCluster> = steps::edge_clusters(&local, config.cluster_cell_m, min_support)
+        .into_iter()
+        .filter(|e| e.z >= floor_z + config.min_edge_height_m)
+        .collect();
+
+    let differences = steps::adjacent_differences(&edges);
+    let lattice = steps::fit_lattice(&edges);
+    let (fit, estimate) = match (lattice, differences) {
+        (Some(l), _) => (l, StepEstimate::Lattice),
+        // Two edges only: the paper's difference, as a two-point lattice without error estimates.
+        (None, Some((h, d))) if h > 0.0 => (
+            steps::Lattice {
+                step_height_m: h,
+                step_depth_m: d,
+                se_height_m: f64::INFINITY,
+                se_depth_m: f64::INFINITY,
+                origin: (edges[0].s, edges[0].z),
+                indexed: edges.iter().enumerate().map(|(i, e)| (i as i64, e.clone())).collect(),
+            },
+            StepEstimate::Differences,
+        ),
+        _ => return None,
+    };
+    let (h, d, se_h, se_d, low) = (fit.step_height_m, fit.step_depth_m, fit.se_height_m, fit.se_depth_m, fit.origin);
+    let used = fit.indexed;
+    let span = used.iter().map(|(n, _)| *n).max().unwrap_or(0);
+    let at = |n: f64| (low.0 + n * d, low.1 + n * h);
+    // Lattice index of the lowest edge counted from the floor: edge k stands at floor + (k + 1) h.
+    let first = ((low.1 - floor_z) / h).round() as i64 - 1;
+    let first = first.max(0);
+    let step_count = (first + span + 1) as u32;
+    // Width: the widest edge's robust extent; its error from the spread of the
+    // widest three. The 2nd to 98th percentile of points spread evenly along
+    // an edge cover 96 % of it.
+    let mut widths: Vec<f64> = used.iter().map(|(_, e)| (e.t_range.1 - e.t_range.0) / 0.96).collect();
+    widths.sort_by(|a, b| b.total_cmp(a));
+    let top3 = &widths[..widths.len().min(3)];
+    // The median of the widest three: the widest alone is biased up by its noise.
+    let width = top3.get(top3.len() / 2).copied().unwrap_or(0.0);
+    let se_w = if top3.len() > 1 {
+        let mean = top3.iter().sum::<f64>() / top3.len() as f64;
+        (top3.iter().map(|w| (w - mean).powi(2)).sum::<f64>() / (top3.len() - 1) as f64).sqrt()
+    } else {
+        config.voxel_m
+    };
+    let widest = used.iter().max_by(|a, b| (a.1.t_range.1 - a.1.t_range.0).total_cmp(&(b.1.t_range.1 - b.1.t_range.0)));
+    let t_mid = widest.map_or(0.0, |(_, e)| (e.t_range.0 + e.t_range.1) / 2.0);
+    // Pitch from the lattice: the angle of the nosing line, atan(h / d). The
+    // RANSAC plane through the same edges agrees within its noise, but h and d
+    // are measured on every edge's centre and are the better determined.
+    let pitch = h.atan2(d);
+    let se_p = ((d * se_h).powi(2) + (h * se_d).powi(2)).sqrt() / (h * h + d * d);
+    let to_map = |s: f64, z: f64, t: f64| ascent * s + across * t + up * z;
+    // The flight's first edge (lattice index -first from the lowest seen) and its last seen one.
+    let (s_first, z_first) = at(-(first as f64));
+    let (s_last, z_last) = at(span as f64);
+    let bottom = to_map(s_first, floor_z, t_mid);
+    let top = to_map(s_last, floor_z + step_count as f64 * h, t_mid);
+    let centroid = to_map((s_first + s_last) / 2.0, (z_first + z_last) / 2.0, t_mid);
+    let edges_m = used
+        .iter()
+        .map(|(_, e)| {
+            let (s, z) = (e.s, e.z);
+            [to_map(s, z, e.t_range.0), to_map(s, z, e.t_range.1)].map(|p| [p.x, p.y, p.z])
+        })
+        .collect();
+    Some(StairwayModel {
+        id: 0,
+        observations: 0,
+        centroid_m: [centroid.x, centroid.y, centroid.z],
+        size_m: [step_count as f64 * h, width, (step_count as f64 - 1.0).max(0.0) * d],
+        yaw_rad: ascent.y.atan2(ascent.x),
+        pitch_deg: pitch.to_degrees(),
+        step_height_m: h,
+        step_depth_m: d,
+        step_count,
+        bottom_m: [bottom.x, bottom.y, bottom.z],
+        top_m: [top.x, top.y, top.z],
+        plane_normal: [normal.x, normal.y, normal.z],
+        edges_m,
+        estimate,
+        differences_m: differences.map(|(h, d)| [h, d]),
+        std_error: StdErrors { step_height_m: se_h, step_depth_m: se_d, width_m: se_w, pitch_deg: se_p.to_degrees() },
+        converged: false,
+        voxels: grid.len(),
+        inliers: points.len(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+    use rand_pcg::Pcg64Mcg;
+
+    /// Nosing points of a flight rising along `yaw` from a foot at `(x, y)` on the floor at `floor`.
+    fn flight(foot: [f64; 2], yaw: f64, floor: f64, (h, d, w, n): (f64, f64, f64, usize), seed: u64) -> VoxelGrid {
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        let noise = Normal::new(0.0, 0.004).unwrap();
+        let (a, e) = (Vector3::new(yaw.cos(), yaw.sin(), 0.0), Vector3::new(-yaw.sin(), yaw.cos(), 0.0));
+        let mut grid = VoxelGrid::new(0.01);
+        let points: Vec<Point3<f64>> = (0..n)
+            .flat_map(|k| (0..3000).map(move |_| k))
+            .map(|k| {
+                let (s, z, t) = (k as f64 * d, floor + (k + 1) as f64 * h, rng.random_range(-w / 2.0..w / 2.0));
+                let p = Vector3::new(foot[0], foot[1], 0.0) + a * s + e * t + Vector3::z() * z;
+                Point3::from(p + Vector3::new(noise.sample(&mut rng), noise.sample(&mut rng), noise.sample(&mut rng)))
+            })
+            .collect();
+        grid.insert(points);
+        grid
+    }
+
+    #[test]
+    fn the_box_the_steps_and_the_ends_of_a_known_flight() {
+        let (h, d, w, n) = (0.18, 0.28, 1.1, 9);
+        let yaw = 2.0f64;
+        let grid = flight([3.0, -1.0], yaw, 2.5, (h, d, w, n), 4);
+        let m = fit_model(&grid, 2.5, &ModelConfig::default(), 1).expect("a model");
+        assert_eq!(m.estimate, StepEstimate::Lattice);
+        assert_eq!(m.step_count, n as u32);
+        assert!((m.step_height_m - h).abs() < 0.002 && (m.step_depth_m - d).abs() < 0.002, "{m:?}");
+        assert!((m.width_m() - w).abs() < 0.03, "width {}", m.width_m());
+        assert!((m.pitch_deg - (h / d).atan().to_degrees()).abs() < 0.3);
+        assert!((m.yaw_rad - yaw).sin().abs() < 0.01 && (m.yaw_rad - yaw).cos() > 0.0, "yaw {}", m.yaw_rad);
+        let expect = |v: [f64; 3], e: [f64; 3], what: &str| {
+            let gap = (Point3::from(v) - Point3::from(e)).norm();
+            assert!(gap < 0.03, "{what}: {v:?} vs {e:?}");
+        };
+        let (a, top) = ([yaw.cos(), yaw.sin()], n as f64 * h);
+        let run = (n - 1) as f64 * d;
+        expect(m.bottom_m, [3.0, -1.0, 2.5], "bottom");
+        expect(m.top_m, [3.0 + a[0] * run, -1.0 + a[1] * run, 2.5 + top], "top");
+        let mid = [3.0 + a[0] * run / 2.0, -1.0 + a[1] * run / 2.0, 2.5 + (h + top) / 2.0];
+        expect(m.centroid_m, mid, "centroid");
+        for (got, want) in m.size_m.iter().zip([top, w, run]) {
+            assert!((got - want).abs() < 0.03, "size {:?}", m.size_m);
+        }
+        assert!(m.std_error.step_height_m < 0.002 && m.std_error.pitch_deg < 0.5);
+    }
+
+    #[test]
+    fn the_tracker_separates_two_flights_and_forgets_a_lone_detection() {
+        let mut tracker = StairwayTracker::new(ModelConfig::default()).unwrap();
+        let camera = Isometry3::identity();
+        let as_observation = |grid: &VoxelGrid| {
+            let points: Vec<Point3<f64>> = grid.centroids().into_iter().map(|(_, p)| p).collect();
+            let plane = crate::detect::Plane::fit(&points).unwrap();
+            EdgeObservation { points_in_camera: points, lines: Vec::new(), plane, pitch_rad: 0.0, bbox_px: [0.0; 4] }
+        };
+        let a = as_observation(&flight([0.0, 0.0], 0.0, 0.0, (0.18, 0.28, 1.0, 6), 1));
+        let b = as_observation(&flight([10.0, 5.0], 1.5, 0.0, (0.2, 0.25, 0.9, 5), 2));
+        let stray = as_observation(&flight([-8.0, 3.0], 0.5, 0.0, (0.15, 0.3, 1.0, 4), 3));
+        tracker.observe(&stray, &camera, 0.0);
+        for _ in 0..20 {
+            tracker.observe(&a, &camera, 0.0);
+            tracker.observe(&b, &camera, 0.0);
+        }
+        tracker.refit_all();
+        let models = tracker.stairways();
+        assert_eq!(models.len(), 2, "{} models", models.len());
+        // Four refits of the same aggregate agree: converged.
+        assert!(models.iter().all(|m| m.observations == 20 && m.converged));
+        assert_eq!(tracker.tracked().len(), 3, "the lone detection is tracked but not reported");
+    }
+}

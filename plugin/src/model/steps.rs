@@ -1,0 +1,288 @@
+//! Alg. 2 lines 7-11: the step edges in the cross-section of a stairway,
+//! and its step height and depth from them.
+//!
+//! The aggregate's points are taken in the stairway's own frame: `s` along
+//! the direction of ascent, `z` up, `t` across. Every step edge is a line
+//! along `t`, so in the (s, z) cross-section it is a compact blob; blobs are
+//! found as connected cells of a 2D grid.
+//!
+//! Two estimates of (h, d): the paper's, the mean difference of adjacent edge
+//! centres sorted by height, which uses only the first and last edge
+//! (differences telescope) and breaks when an edge is missing; and a fit of
+//! the whole lattice, edge `n` at `(s0 + n d, z0 + n h)`, by least squares
+//! over every edge, with each edge's index found from the height so that a
+//! missing edge leaves a gap instead of a doubled step. The model returns
+//! the lattice fit (it uses every edge and gives standard errors) and keeps
+//! the differences for comparison.
+
+use super::voxel::KeyMap;
+
+/// One step edge seen in the cross-section.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EdgeCluster {
+    /// Centre along the ascent \[m\].
+    pub s: f64,
+    /// Centre height \[m\].
+    pub z: f64,
+    /// Extent across the flight, robust (2nd to 98th percentile) \[m\].
+    pub t_range: (f64, f64),
+    /// Points in it.
+    pub support: usize,
+}
+
+/// Connected clusters of `points` (`(s, z, t)`) on a grid of `cell_m` in (s, z)
+/// with 8-connectivity; those with at least `min_support` points, lowest first.
+pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize) -> Vec<EdgeCluster> {
+    let key = |s: f64, z: f64| ((s / cell_m).floor() as i64, (z / cell_m).floor() as i64);
+    let mut cells: KeyMap<Vec<usize>> = KeyMap::default();
+    let pack = |(a, b): (i64, i64)| super::voxel::pack([a, b, 0]);
+    for (i, p) in points.iter().enumerate() {
+        cells.entry(pack(key(p[0], p[1]))).or_default().push(i);
+    }
+    let mut seen: KeyMap<()> = KeyMap::default();
+    let mut out = Vec::new();
+    let mut cell_keys: Vec<u64> = cells.keys().copied().collect();
+    cell_keys.sort_unstable();
+    for start in cell_keys.into_iter().map(|k| {
+        let [a, b, _] = super::voxel::unpack(k);
+        (a, b)
+    }) {
+        if seen.insert(pack(start), ()).is_some() {
+            continue;
+        }
+        let (mut stack, mut members) = (vec![start], Vec::new());
+        while let Some((a, b)) = stack.pop() {
+            if let Some(list) = cells.get(&pack((a, b))) {
+                members.extend_from_slice(list);
+            }
+            for da in -1..=1 {
+                for db in -1..=1 {
+                    let n = (a + da, b + db);
+                    if cells.contains_key(&pack(n)) && seen.insert(pack(n), ()).is_none() {
+                        stack.push(n);
+                    }
+                }
+            }
+        }
+        if members.len() < min_support.max(1) {
+            continue;
+        }
+        let m = members.len() as f64;
+        let s = members.iter().map(|&i| points[i][0]).sum::<f64>() / m;
+        let z = members.iter().map(|&i| points[i][1]).sum::<f64>() / m;
+        let mut t: Vec<f64> = members.iter().map(|&i| points[i][2]).collect();
+        t.sort_by(f64::total_cmp);
+        let at = |q: f64| t[((t.len() - 1) as f64 * q).round() as usize];
+        out.push(EdgeCluster { s, z, t_range: (at(0.02), at(0.98)), support: members.len() });
+    }
+    out.sort_by(|a, b| a.z.total_cmp(&b.z));
+    out
+}
+
+/// The paper's estimate: mean differences of adjacent edges sorted by height.
+pub fn adjacent_differences(edges: &[EdgeCluster]) -> Option<(f64, f64)> {
+    if edges.len() < 2 {
+        return None;
+    }
+    let n = (edges.len() - 1) as f64;
+    let h = edges.windows(2).map(|w| w[1].z - w[0].z).sum::<f64>() / n;
+    let d = edges.windows(2).map(|w| w[1].s - w[0].s).sum::<f64>() / n;
+    Some((h, d))
+}
+
+/// The lattice fit of the edges.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Lattice {
+    /// Step height h \[m\].
+    pub step_height_m: f64,
+    /// Step depth d \[m\].
+    pub step_depth_m: f64,
+    /// Standard error of h \[m\].
+    pub se_height_m: f64,
+    /// Standard error of d \[m\].
+    pub se_depth_m: f64,
+    /// Position of lattice index 0 `(s, z)` \[m\].
+    pub origin: (f64, f64),
+    /// The edges used, with their lattice indices (lowest edge 0).
+    pub indexed: Vec<(i64, EdgeCluster)>,
+}
+
+impl Lattice {
+    /// Position `(s, z)` of the edge with lattice index `n` \[m\].
+    pub fn at(&self, n: f64) -> (f64, f64) {
+        (self.origin.0 + n * self.step_depth_m, self.origin.1 + n * self.step_height_m)
+    }
+}
+
+/// Fits edge `n` at `(s0 + n d, z0 + n h)` to `edges` (lowest first):
+/// indices from the heights and the median rise, least squares in s and z
+/// separately, then the edge farthest off the fit (more than a quarter step
+/// in s or z: a crease, a wall-floor line, a second edge at one index) is
+/// dropped and the fit repeated until every edge sits on the lattice. `None`
+/// with fewer than three edges at distinct indices.
+pub fn fit_lattice(edges: &[EdgeCluster]) -> Option<Lattice> {
+    let (h0, _) = median_steps(edges)?;
+    let z_low = edges.first()?.z;
+    let mut used: Vec<(i64, EdgeCluster)> =
+        edges.iter().map(|e| (((e.z - z_low) / h0).round() as i64, e.clone())).collect();
+    loop {
+        let fit = least_squares(&used)?;
+        let off = |(n, e): &(i64, EdgeCluster)| {
+            let (s, z) = fit.at(*n as f64);
+            ((e.s - s) / fit.step_depth_m).abs().max(((e.z - z) / fit.step_height_m).abs())
+        };
+        let worst = (0..used.len()).max_by(|&a, &b| off(&used[a]).total_cmp(&off(&used[b])))?;
+        if off(&used[worst]) <= 0.25 {
+            // Two edges left at one index: keep the nearer to the fit.
+            let mut best: Vec<(i64, EdgeCluster)> = Vec::new();
+            for u in &used {
+                match best.iter_mut().find(|(n, _)| *n == u.0) {
+                    Some(slot) if off(u) < off(slot) => *slot = u.clone(),
+                    Some(_) => {}
+                    None => best.push(u.clone()),
+                }
+            }
+            let fit = if best.len() == used.len() { fit.clone() } else { least_squares(&best)? };
+            return (fit.step_height_m > 0.0).then(|| rebased(fit));
+        }
+        used.remove(worst);
+    }
+}
+
+/// The lattice with its lowest edge at index 0.
+fn rebased(mut fit: Lattice) -> Lattice {
+    let low = fit.indexed.iter().map(|(n, _)| *n).min().unwrap_or(0);
+    for (n, _) in fit.indexed.iter_mut() {
+        *n -= low;
+    }
+    fit.origin = fit.at(low as f64);
+    fit
+}
+
+/// Median adjacent differences of height and run, over rises of 4 cm or
+/// more (smaller ones are two edges of one step, or noise).
+fn median_steps(edges: &[EdgeCluster]) -> Option<(f64, f64)> {
+    let rising: Vec<(f64, f64)> =
+        edges.windows(2).map(|w| (w[1].z - w[0].z, w[1].s - w[0].s)).filter(|(dz, _)| *dz >= 0.04).collect();
+    if rising.is_empty() {
+        return None;
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Some((median(rising.iter().map(|r| r.0).collect()), median(rising.iter().map(|r| r.1).collect())))
+}
+
+fn least_squares(used: &[(i64, EdgeCluster)]) -> Option<Lattice> {
+    let m = used.len();
+    let mut distinct: Vec<i64> = used.iter().map(|(n, _)| *n).collect();
+    distinct.dedup();
+    if m < 3 || distinct.len() < 3 {
+        return None;
+    }
+    let mf = m as f64;
+    let n_mean = used.iter().map(|(n, _)| *n as f64).sum::<f64>() / mf;
+    let sxx: f64 = used.iter().map(|(n, _)| (*n as f64 - n_mean).powi(2)).sum();
+    if sxx <= 0.0 {
+        return None;
+    }
+    let line = |value: &dyn Fn(&EdgeCluster) -> f64| {
+        let mean = used.iter().map(|(_, e)| value(e)).sum::<f64>() / mf;
+        let slope = used.iter().map(|(n, e)| (*n as f64 - n_mean) * (value(e) - mean)).sum::<f64>() / sxx;
+        let intercept = mean - slope * n_mean;
+        let rss: f64 = used.iter().map(|(n, e)| (value(e) - intercept - slope * *n as f64).powi(2)).sum();
+        let se = if m > 2 { (rss / (mf - 2.0) / sxx).sqrt() } else { f64::INFINITY };
+        (slope, intercept, se)
+    };
+    let (h, z0, se_h) = line(&|e| e.z);
+    let (d, s0, se_d) = line(&|e| e.s);
+    Some(Lattice {
+        step_height_m: h,
+        step_depth_m: d,
+        se_height_m: se_h,
+        se_depth_m: se_d,
+        origin: (s0, z0),
+        indexed: used.to_vec(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+    use rand_pcg::Pcg64Mcg;
+
+    /// Points of a flight's edges in (s, z, t), each edge a line 1 m wide with noise.
+    fn flight(h: f64, d: f64, steps: i64, missing: &[i64], noise_m: f64, seed: u64) -> Vec<[f64; 3]> {
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        let noise = Normal::new(0.0, noise_m).unwrap();
+        (0..steps)
+            .filter(|n| !missing.contains(n))
+            .flat_map(|n| (0..200).map(move |k| (n, k)))
+            .map(|(n, _)| {
+                let t = rng.random_range(-0.5..0.5);
+                [0.3 + n as f64 * d + noise.sample(&mut rng), 0.2 + n as f64 * h + noise.sample(&mut rng), t]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn clusters_are_the_edges() {
+        let points = flight(0.18, 0.28, 6, &[], 0.004, 1);
+        let edges = edge_clusters(&points, 0.02, 50);
+        assert_eq!(edges.len(), 6);
+        for (n, e) in edges.iter().enumerate() {
+            assert!((e.z - (0.2 + n as f64 * 0.18)).abs() < 0.003 && (e.s - (0.3 + n as f64 * 0.28)).abs() < 0.003);
+            assert!((e.t_range.1 - e.t_range.0 - 0.96).abs() < 0.05, "{:?}", e.t_range);
+        }
+        assert!(edge_clusters(&points, 0.02, 500).is_empty(), "no cluster has 500 points");
+    }
+
+    #[test]
+    fn the_lattice_recovers_h_and_d_under_noise_and_a_missing_edge() {
+        for (seed, (h, d)) in [(1, (0.196, 0.254)), (2, (0.165, 0.292)), (3, (0.12, 0.33))] {
+            let points = flight(h, d, 8, &[3], 0.01, seed);
+            let edges = edge_clusters(&points, 0.02, 50);
+            let lattice = fit_lattice(&edges).unwrap();
+            assert!((lattice.step_height_m - h).abs() < 0.002, "h {} vs {h}", lattice.step_height_m);
+            assert!((lattice.step_depth_m - d).abs() < 0.002, "d {} vs {d}", lattice.step_depth_m);
+            assert!(lattice.se_height_m < 0.002 && lattice.se_depth_m < 0.002);
+            assert_eq!(lattice.indexed.iter().map(|(n, _)| *n).max(), Some(7), "the gap keeps its index");
+            // The paper's differences are thrown by the missing edge only through the mean of two diffs; they
+            // still telescope to (last - first) / (edges - 1), which with a gap overestimates h and d.
+            let (dh, dd) = adjacent_differences(&edges).unwrap();
+            assert!(dh > h * 1.1 && dd > d * 1.1, "differences {dh} {dd} with a missing edge");
+        }
+        assert!(fit_lattice(&edge_clusters(&flight(0.2, 0.3, 2, &[], 0.005, 4), 0.02, 50)).is_none());
+    }
+}
+#[cfg(test)]
+mod regression {
+    use super::*;
+
+    #[test]
+    fn a_wall_floor_line_and_a_crease_do_not_throw_the_lattice() {
+        // Clusters from a simulated Building 1 Front (s, z above the floor): a 4 m
+        // wall-floor line, the first riser's crease, then the nosings.
+        let raw = [
+            (-0.143, 0.004),
+            (-0.001, 0.160),
+            (0.107, 0.196),
+            (0.250, 0.366),
+            (0.496, 0.568),
+            (0.741, 0.768),
+            (0.989, 0.965),
+            (1.235, 1.164),
+            (1.490, 1.360),
+            (1.748, 1.556),
+            (1.997, 1.749),
+        ];
+        let edges: Vec<EdgeCluster> =
+            raw.iter().map(|&(s, z)| EdgeCluster { s, z, t_range: (-0.45, 0.45), support: 500 }).collect();
+        let lattice = fit_lattice(&edges).expect("a lattice");
+        assert!((lattice.step_height_m - 0.196).abs() < 0.004, "h {}", lattice.step_height_m);
+        assert!((lattice.step_depth_m - 0.254).abs() < 0.006, "d {}", lattice.step_depth_m);
+    }
+}

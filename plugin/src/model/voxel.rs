@@ -1,0 +1,181 @@
+//! Alg. 2 line 3: the aggregate of a stairway's edge points on a voxel grid.
+//! Each occupied voxel keeps the running mean of the points that fell in it,
+//! so the aggregate never grows past its voxelised size however many frames
+//! are fed.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use nalgebra::Point3;
+
+/// A fast hasher for packed voxel keys (one multiply; the keys are already well spread).
+#[derive(Default)]
+pub struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x100_0000_01b3);
+        }
+    }
+    fn write_u64(&mut self, key: u64) {
+        self.0 = (key ^ (key >> 29)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        self.0 ^= self.0 >> 32;
+    }
+}
+
+/// A hash map keyed by packed voxel indices.
+pub type KeyMap<V> = HashMap<u64, V, BuildHasherDefault<KeyHasher>>;
+
+/// Packs voxel indices (each within +-2^20 voxels, 10 km at 1 cm) into one key.
+pub fn pack(index: [i64; 3]) -> u64 {
+    const MASK: u64 = (1 << 21) - 1;
+    let [x, y, z] = index.map(|i| (i + (1 << 20)) as u64 & MASK);
+    x | (y << 21) | (z << 42)
+}
+
+/// Unpacks [`pack`].
+pub fn unpack(key: u64) -> [i64; 3] {
+    const MASK: u64 = (1 << 21) - 1;
+    [key & MASK, (key >> 21) & MASK, (key >> 42) & MASK].map(|v| v as i64 - (1 << 20))
+}
+
+/// A voxel's running mean.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Voxel {
+    /// Sum of the points \[m\], relative to the voxel's corner.
+    pub sum: [f64; 3],
+    /// How many points.
+    pub count: u32,
+}
+
+/// Points averaged per voxel of side `size_m`.
+#[derive(Clone, Debug)]
+pub struct VoxelGrid {
+    size_m: f64,
+    voxels: KeyMap<Voxel>,
+}
+
+impl VoxelGrid {
+    /// An empty grid of voxels `size_m` on a side.
+    pub fn new(size_m: f64) -> Self {
+        Self { size_m, voxels: KeyMap::default() }
+    }
+
+    /// Voxel side \[m\].
+    pub fn size_m(&self) -> f64 {
+        self.size_m
+    }
+
+    /// The voxel holding `p`.
+    pub fn index_of(&self, p: &Point3<f64>) -> [i64; 3] {
+        [p.x, p.y, p.z].map(|c| (c / self.size_m).floor() as i64)
+    }
+
+    /// Adds points; non-finite ones and those beyond the grid's reach are skipped.
+    pub fn insert(&mut self, points: impl IntoIterator<Item = Point3<f64>>) {
+        let reach = self.size_m * f64::from(1u32 << 20);
+        for p in points {
+            if !(p.iter().all(|c| c.is_finite() && c.abs() < reach)) {
+                continue;
+            }
+            let index = self.index_of(&p);
+            let corner = index.map(|i| i as f64 * self.size_m);
+            let v = self.voxels.entry(pack(index)).or_default();
+            for k in 0..3 {
+                v.sum[k] += p[k] - corner[k];
+            }
+            v.count = v.count.saturating_add(1);
+        }
+    }
+
+    /// Adds every voxel of `other` (same size) into this grid.
+    pub fn absorb(&mut self, other: &VoxelGrid) {
+        for (&key, o) in &other.voxels {
+            let v = self.voxels.entry(key).or_default();
+            for k in 0..3 {
+                v.sum[k] += o.sum[k];
+            }
+            v.count = v.count.saturating_add(o.count);
+        }
+    }
+
+    /// Occupied voxels.
+    pub fn len(&self) -> usize {
+        self.voxels.len()
+    }
+
+    /// Whether no voxel is occupied.
+    pub fn is_empty(&self) -> bool {
+        self.voxels.is_empty()
+    }
+
+    /// The mean point of every occupied voxel, with its voxel index.
+    pub fn centroids(&self) -> Vec<([i64; 3], Point3<f64>)> {
+        // A fixed order (by packed key), so that a refit does not depend on the hash map's.
+        let mut keys: Vec<(u64, &Voxel)> = self.voxels.iter().map(|(&k, v)| (k, v)).collect();
+        keys.sort_unstable_by_key(|(k, _)| *k);
+        keys.into_iter()
+            .map(|(key, v)| {
+                let index = unpack(key);
+                let n = f64::from(v.count.max(1));
+                let p = [0, 1, 2].map(|k| index[k] as f64 * self.size_m + v.sum[k] / n);
+                (index, Point3::new(p[0], p[1], p[2]))
+            })
+            .collect()
+    }
+
+    /// Keeps only the voxels for which `keep` holds.
+    pub fn retain(&mut self, mut keep: impl FnMut([i64; 3]) -> bool) {
+        self.voxels.retain(|&key, _| keep(unpack(key)));
+    }
+
+    /// The raw voxels, for persistence.
+    pub fn voxels(&self) -> impl Iterator<Item = ([i64; 3], &Voxel)> {
+        self.voxels.iter().map(|(&k, v)| (unpack(k), v))
+    }
+
+    /// Restores a voxel (for persistence).
+    pub fn set(&mut self, index: [i64; 3], voxel: Voxel) {
+        self.voxels.insert(pack(index), voxel);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64Mcg;
+
+    #[test]
+    fn keys_round_trip() {
+        for index in [[0, 0, 0], [-1, 2, -3], [(1 << 20) - 1, -(1 << 20), 77]] {
+            assert_eq!(unpack(pack(index)), index);
+        }
+    }
+
+    #[test]
+    fn each_voxel_holds_the_mean_of_its_points_and_the_grid_stays_bounded() {
+        let mut rng = Pcg64Mcg::seed_from_u64(7);
+        let mut grid = VoxelGrid::new(0.01);
+        // 50 000 points in a 10 x 10 x 1 cm slab: at most 100 voxels.
+        let points: Vec<Point3<f64>> = (0..50_000)
+            .map(|_| Point3::new(rng.random_range(0.0..0.1), rng.random_range(0.0..0.1), rng.random_range(0.0..0.01)))
+            .collect();
+        grid.insert(points.iter().copied());
+        assert!(grid.len() <= 100, "{} voxels", grid.len());
+        for (index, c) in grid.centroids() {
+            let inside: Vec<&Point3<f64>> = points.iter().filter(|p| grid.index_of(p) == index).collect();
+            let mean = inside.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / inside.len() as f64;
+            assert!((mean - c.coords).norm() < 1e-9);
+        }
+        let before = grid.len();
+        grid.insert(points.iter().copied());
+        assert_eq!(grid.len(), before, "the same points again add no voxel");
+        grid.insert([Point3::new(f64::NAN, 0.0, 0.0), Point3::new(1e12, 0.0, 0.0)]);
+        assert_eq!(grid.len(), before, "non-finite and unreachable points are skipped");
+    }
+}
