@@ -17,6 +17,9 @@ struct Rates {
 }
 
 /// Runs the detector over every `stride`-th frame of `map`, with gravity from the true pose.
+/// For tuning: `STAIRWAY_DETECTOR_TOML` holds detector config keys to try instead of the
+/// defaults, and `STAIRWAY_DEBUG=1` prints each missed qualifying frame with what it shows and
+/// why the detector rejected it.
 fn run(map: &str, stride: usize, max_frames: usize) -> Rates {
     let b = building::load(Path::new(map)).unwrap_or_else(|e| panic!("{map}: {e}"));
     let sim = Simulation::new(&b, SimConfig { max_frames: Some(max_frames), ..SimConfig::default() }).unwrap();

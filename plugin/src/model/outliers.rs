@@ -33,7 +33,9 @@ impl Occupancy {
                 max[k] = max[k].max(i[k]);
             }
         }
-        let dims = [0, 1, 2].map(|k| (max[k] - min[k] + 1).max(1));
+        // A margin of the search radius all round, so that no neighbour test leaves the box.
+        let min = min.map(|m| m.saturating_sub(SEARCH_RADIUS));
+        let dims = [0, 1, 2].map(|k| (max[k].saturating_add(SEARCH_RADIUS) - min[k] + 1).max(1));
         let volume = dims.iter().try_fold(1i64, |a, &d| a.checked_mul(d));
         match volume {
             Some(v) if v <= 1 << 28 => {
@@ -84,22 +86,48 @@ pub fn keep_inliers(indices: &[[i64; 3]], k: usize, std_ratio: f64) -> Vec<bool>
     let occupancy = Occupancy::new(indices);
     let offsets = offsets_by_distance();
     let far = (SEARCH_RADIUS + 1) as f64;
-    let means: Vec<f64> = indices
-        .iter()
-        .map(|i| {
-            let (mut found, mut sum) = (0, 0.0);
-            for (o, d) in &offsets {
-                if occupancy.contains(&[i[0] + o[0], i[1] + o[1], i[2] + o[2]]) {
-                    found += 1;
-                    sum += d;
-                    if found == k {
-                        break;
+    let mean_of = |found: usize, sum: f64| (sum + (k - found) as f64 * far) / k as f64;
+    let means: Vec<f64> = match &occupancy {
+        Occupancy::Dense { min, dims, bits } => {
+            // The margin keeps every neighbour inside: plain linear offsets, no bounds tests.
+            let linear: Vec<(isize, f64)> =
+                offsets.iter().map(|(o, d)| (((o[2] * dims[1] + o[1]) * dims[0] + o[0]) as isize, *d)).collect();
+            indices
+                .iter()
+                .map(|i| {
+                    let at = Occupancy::offset(min, dims, i).unwrap_or(0) as isize;
+                    let (mut found, mut sum) = (0, 0.0);
+                    for &(delta, d) in &linear {
+                        let n = (at + delta) as usize;
+                        if bits[n / 64] & (1 << (n % 64)) != 0 {
+                            found += 1;
+                            sum += d;
+                            if found == k {
+                                break;
+                            }
+                        }
+                    }
+                    mean_of(found, sum)
+                })
+                .collect()
+        }
+        Occupancy::Sparse(_) => indices
+            .iter()
+            .map(|i| {
+                let (mut found, mut sum) = (0, 0.0);
+                for (o, d) in &offsets {
+                    if occupancy.contains(&[i[0] + o[0], i[1] + o[1], i[2] + o[2]]) {
+                        found += 1;
+                        sum += d;
+                        if found == k {
+                            break;
+                        }
                     }
                 }
-            }
-            (sum + (k - found) as f64 * far) / k as f64
-        })
-        .collect();
+                mean_of(found, sum)
+            })
+            .collect(),
+    };
     let n = means.len() as f64;
     let mean = means.iter().sum::<f64>() / n;
     let std = (means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / n).sqrt();
