@@ -32,7 +32,7 @@ fn check(set: &str, cases: &[Case], limits: [f64; 4]) {
 fn table_one_on_the_paper_trials_beats_the_paper() {
     // The targets: 0.5 cm, 0.5 cm, 3 cm, 0.5 deg (the paper: 1.7 cm, 1.2 cm, 17.3 cm, 2.3 deg).
     let cases = eval::paper_trials(Path::new("maps/paper-trials"), &ModelConfig::default()).unwrap();
-    check("trials", &cases, [0.005, 0.005, 0.035, 0.5]);
+    check("trials", &cases, [0.005, 0.005, 0.03, 0.5]);
 }
 
 #[test]
