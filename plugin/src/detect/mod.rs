@@ -323,8 +323,11 @@ impl StairEdgeDetector {
             min_length_px: self.config.min_line_px,
             max_gap_px: self.config.max_gap_px,
         };
-        canny::normal_angles(&self.stages.canny_input, w, &self.found, &mut self.normals);
-        let normals = (self.config.hough_window_deg < 90).then_some((&self.normals[..], self.config.hough_window_deg));
+        let directed = self.config.hough_window_deg < 90;
+        if directed {
+            canny::normal_angles(&self.stages.canny_input, w, &self.found, &mut self.normals);
+        }
+        let normals = directed.then_some((&self.normals[..], self.config.hough_window_deg));
         self.hough.segments(&mut self.edges, &self.found, normals, (w, h), &params, &mut self.stages.candidates);
         let c = &self.config;
         let merged =
@@ -595,14 +598,13 @@ fn merge_same_edges(edges: &mut Vec<Edge3>, distance_m: f64) {
 /// dropouts were filled) or of the image border, from the mask and from the
 /// pixel list.
 fn remove_boundary(edges: &mut [u8], found: &mut Vec<u32>, smooth: &[f32], w: usize, h: usize, radius: usize) {
-    let data = smooth;
     found.retain(|&k| {
         let k = k as usize;
         let (u, v) = (k % w, k / w);
         let inside = u >= radius && v >= radius && u + radius < w && v + radius < h;
         let keep = inside
             && (v - radius..=v + radius)
-                .all(|vv| data[vv * w + u - radius..=vv * w + u + radius].iter().all(|z| !z.is_nan()));
+                .all(|vv| smooth[vv * w + u - radius..=vv * w + u + radius].iter().all(|z| !z.is_nan()));
         if !keep {
             edges[k] = 0;
         }

@@ -127,21 +127,6 @@ impl VoxelGrid {
             })
             .collect()
     }
-
-    /// Keeps only the voxels for which `keep` holds.
-    pub fn retain(&mut self, mut keep: impl FnMut([i64; 3]) -> bool) {
-        self.voxels.retain(|&key, _| keep(unpack(key)));
-    }
-
-    /// The raw voxels, for persistence.
-    pub fn voxels(&self) -> impl Iterator<Item = ([i64; 3], &Voxel)> {
-        self.voxels.iter().map(|(&k, v)| (unpack(k), v))
-    }
-
-    /// Restores a voxel (for persistence).
-    pub fn set(&mut self, index: [i64; 3], voxel: Voxel) {
-        self.voxels.insert(pack(index), voxel);
-    }
 }
 
 #[cfg(test)]
