@@ -17,11 +17,10 @@ const STRIDE: usize = 3;
 /// The office's frames: its ground-floor sweep, then the upper floor's tour
 /// (the robot carried upstairs in between), with their true poses in `map`.
 pub fn office_frames(building: &Building) -> Result<(Vec<Simulation>, usize)> {
-    let ground = Simulation::new(building, SimConfig::default())?;
     let upper = SimConfig { floor: Some("upper".into()), route: Some("upper-tour".into()), ..SimConfig::default() };
-    let upper = Simulation::new(building, upper)?;
-    let count = ground.len().div_ceil(STRIDE) + upper.len().div_ceil(STRIDE);
-    Ok((vec![ground, upper], count))
+    let sims = Simulation::sequence(building, vec![SimConfig::default(), upper])?;
+    let count = sims.iter().map(|s| s.len().div_ceil(STRIDE)).sum();
+    Ok((sims, count))
 }
 
 /// The frames of [`office_frames`]'s simulations, every third, with their true poses.

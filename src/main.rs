@@ -13,6 +13,7 @@ use stairway::sim::{SimConfig, Simulation};
 
 mod detect;
 mod evaluate;
+mod live_cmd;
 mod octomap_cmd;
 mod plan;
 mod run_cmd;
@@ -41,6 +42,10 @@ enum Command {
     Octomap(octomap_cmd::OctomapCommand),
     /// Plans a path across floors for one robot on a building's surveyed maps.
     Plan(plan::PlanArgs),
+    /// Runs the plugin live on a robot's ROS 2 traffic over Zenoh.
+    Node(live_cmd::NodeArgs),
+    /// Merges the stairways of every robot on Zenoh into one fleet map.
+    Fleet(live_cmd::FleetArgs),
     /// Runs the demo: simulates the bundled two-floor office.
     Demo {
         /// Output folder.
@@ -124,6 +129,8 @@ fn main() -> Result<()> {
         Some(Command::Detect(args)) => detect::run(&args),
         Some(Command::Eval(args)) => evaluate::run(&args),
         Some(Command::Plan(args)) => plan::run(&args),
+        Some(Command::Node(args)) => live_cmd::node(&args),
+        Some(Command::Fleet(args)) => live_cmd::fleet(&args),
         Some(Command::Run(args)) => run_cmd::run(&args),
         Some(Command::Octomap(command)) => octomap_cmd::run(&command),
         Some(Command::Demo { out }) => demo(&out),

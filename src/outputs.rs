@@ -16,7 +16,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde_json::{json, Value};
 use stairway_costmap::{FloorPlanner, VerdictConfig};
 
-use crate::pipeline::{InputFrame, RunResult};
+use crate::pipeline::{Findings, InputFrame, RunResult};
 use crate::ros::msgs::{self, types, Header, Image, Time};
 
 /// Writes the input depth every `depth_every`-th frame, then the results, into one MCAP.
@@ -87,15 +87,15 @@ impl ResultsMcap {
             let schema = json_schema(&mut self.writer, "foxglove.SceneUpdate")?;
             let topic = format!("/stairway/scene/{}", robot.name);
             let channel = self.writer.add_channel(schema, &topic, "json", &BTreeMap::new())?;
-            let scene = scene(result, &robot.name, stamp);
+            let scene = scene(&result.findings(), &robot.name, stamp);
             self.put(channel, stamp, serde_json::to_string(&scene)?.as_bytes())?;
         }
         let schema = json_schema(&mut self.writer, "foxglove.SceneUpdate")?;
         let channel = self.writer.add_channel(schema, "/stairway/portals", "json", &BTreeMap::new())?;
-        self.put(channel, stamp, serde_json::to_string(&portal_graph(result, stamp))?.as_bytes())?;
+        self.put(channel, stamp, serde_json::to_string(&portal_graph(&result.findings(), stamp))?.as_bytes())?;
         let schema = json_schema(&mut self.writer, "foxglove.PointCloud")?;
         let channel = self.writer.add_channel(schema, "/stairway/edge_points", "json", &BTreeMap::new())?;
-        self.put(channel, stamp, serde_json::to_string(&edge_points(result, stamp))?.as_bytes())?;
+        self.put(channel, stamp, serde_json::to_string(&edge_points(&result.findings(), stamp))?.as_bytes())?;
         self.writer.finish().with_context(|| format!("{}", self.path.display()))?;
         Ok(())
     }
@@ -123,15 +123,13 @@ fn colour(ok: bool, alpha: f64) -> Value {
 
 /// One entity per stairway: its box, its plane (a thin box along the
 /// slope), its step edges and a label, coloured by `robot`'s verdict.
-fn scene(result: &RunResult, robot: &str, stamp: Time) -> Value {
-    let verdicts = result.verdicts.iter().find(|(r, _)| r.name == robot).map(|(_, v)| v);
+pub fn scene(result: &Findings, robot: &str, stamp: Time) -> Value {
     let entities: Vec<Value> = result
         .mapper
         .stairways()
         .into_iter()
         .map(|m| {
-            let portal = result.portals.iter().position(|p| p.stairway == m.id);
-            let verdict = portal.and_then(|i| verdicts.and_then(|v| v.get(i)));
+            let verdict = result.verdict(robot, m.id);
             let ok = verdict.is_some_and(|v| v.ok);
             let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), m.yaw_rad);
             let [h, w, d] = m.size_m;
@@ -162,7 +160,7 @@ fn scene(result: &RunResult, robot: &str, stamp: Time) -> Value {
 }
 
 /// The floors as discs at their elevations and each portal as a line from foot to head.
-fn portal_graph(result: &RunResult, stamp: Time) -> Value {
+pub fn portal_graph(result: &Findings, stamp: Time) -> Value {
     let floors = result.mapper.floors();
     let spheres: Vec<Value> = result
         .portals
@@ -191,7 +189,7 @@ fn portal_graph(result: &RunResult, stamp: Time) -> Value {
 }
 
 /// Every stairway's voxel aggregate as x, y, z float32 points.
-fn edge_points(result: &RunResult, stamp: Time) -> Value {
+pub fn edge_points(result: &Findings, stamp: Time) -> Value {
     let mut data = Vec::new();
     for s in result.mapper.tracker().tracked() {
         for (_, p) in s.grid().centroids() {

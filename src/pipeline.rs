@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use stairway_costmap::{judge, RobotProfile, Verdict, VerdictConfig};
 use stairway_plugin::{
@@ -30,6 +31,57 @@ pub struct FrameSkip {
     pub reason: &'static str,
     /// What was wrong, for the log.
     pub detail: String,
+}
+
+/// Refuses frames whose pose cannot be right: a stamp not after the last
+/// accepted one (time going backwards, or a repeat), or a camera that
+/// moved faster than [`PoseGate::max_speed_m_s`] since it (a teleport, a
+/// relocalisation jump). The frame after a jump is judged against the
+/// jumped pose, so a robot that really was moved carries on after one
+/// skipped frame; a model never takes a frame from the wrong place.
+#[derive(Clone, Debug)]
+pub struct PoseGate {
+    /// Fastest believable camera motion \[m/s\]. Default 3 (a running robot).
+    pub max_speed_m_s: f64,
+    /// Motion allowed whatever the time step \[m\]. Default 0.3.
+    pub slack_m: f64,
+    last: Option<(f64, nalgebra::Vector3<f64>)>,
+}
+
+impl Default for PoseGate {
+    fn default() -> Self {
+        Self { max_speed_m_s: 3.0, slack_m: 0.3, last: None }
+    }
+}
+
+impl PoseGate {
+    /// Checks the frame at `stamp_s` with camera pose `pose`.
+    pub fn check(&mut self, stamp_s: f64, pose: &Isometry3<f64>) -> Result<(), FrameSkip> {
+        let at = pose.translation.vector;
+        let Some((t0, p0)) = self.last else {
+            self.last = Some((stamp_s, at));
+            return Ok(());
+        };
+        if stamp_s.partial_cmp(&t0) != Some(std::cmp::Ordering::Greater) {
+            return Err(FrameSkip {
+                reason: "time_backwards",
+                detail: format!("frame at {stamp_s:.3} s: not after the last frame at {t0:.3} s"),
+            });
+        }
+        self.last = Some((stamp_s, at));
+        let moved = (at - p0).norm();
+        let allowed = self.max_speed_m_s * (stamp_s - t0) + self.slack_m;
+        if moved > allowed {
+            return Err(FrameSkip {
+                reason: "pose_jump",
+                detail: format!(
+                    "frame at {stamp_s:.3} s: the camera moved {moved:.2} m in {:.3} s (at most {allowed:.2} m believable)",
+                    stamp_s - t0
+                ),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// What a run produced.
@@ -67,54 +119,283 @@ impl RunResult {
         self.frames as f64 / self.seconds.max(1e-9)
     }
 
+    /// The models, portals and verdicts, as the report and the scenes see them.
+    pub fn findings(&self) -> Findings<'_> {
+        Findings { frame_id: &self.frame_id, mapper: &self.mapper, portals: &self.portals, verdicts: &self.verdicts }
+    }
+
     /// The report of DESIGN.md, with `frames_per_s` and `skipped`.
     pub fn report(&self) -> Value {
-        let models = self.mapper.stairways();
-        let stairways: Vec<Value> = models.iter().map(|m| self.stairway_json(m)).collect();
-        let floors: Vec<f64> = self.mapper.floors();
         json!({
             "frame_id": self.frame_id,
             "frames": self.frames,
             "detections": self.detections,
             "frames_per_s": self.frames_per_s(),
             "skipped": self.skipped,
-            "floors_m": floors,
-            "stairways": stairways,
+            "floors_m": self.mapper.floors(),
+            "stairways": self.findings().stairways_json(),
         })
     }
+}
 
-    fn stairway_json(&self, m: &StairwayModel) -> Value {
-        let portal = self.portals.iter().position(|p| p.stairway == m.id);
-        let mut traversable = serde_json::Map::new();
-        for (robot, verdicts) in &self.verdicts {
-            let v = portal.and_then(|i| verdicts.get(i));
-            let entry = match v {
-                Some(v) => {
-                    json!({ "ok": v.ok, "reasons": v.reasons, "outcome": v.outcome, "probability": v.probability, "cost": v.cost })
-                }
-                None => json!({ "ok": false, "reasons": ["the stairway rests on no mapped floor"] }),
-            };
-            traversable.insert(robot.name.clone(), entry);
+/// Every robot's verdict on each portal (portal order).
+pub fn judge_all(robots: &[RobotProfile], portals: &[Portal]) -> Vec<(RobotProfile, Vec<Verdict>)> {
+    let config = VerdictConfig::default();
+    robots.iter().map(|r| (r.clone(), portals.iter().map(|p| judge(r, p, &config)).collect())).collect()
+}
+
+/// What the pipeline knows at one moment: the mapper's models, their
+/// portals and every robot's verdicts. The report, the Foxglove scenes,
+/// and the live node's messages are all made from this.
+#[derive(Clone, Copy)]
+pub struct Findings<'a> {
+    /// The map frame.
+    pub frame_id: &'a str,
+    /// Models and maps.
+    pub mapper: &'a StairwayMapper,
+    /// Portals of the reported stairways that rest on a floor.
+    pub portals: &'a [Portal],
+    /// Per robot, its verdict on each portal (portal order).
+    pub verdicts: &'a [(RobotProfile, Vec<Verdict>)],
+}
+
+impl Findings<'_> {
+    /// The portal of stairway `id`, with its index.
+    pub fn portal_of(&self, id: usize) -> Option<(usize, &Portal)> {
+        self.portals.iter().enumerate().find(|(_, p)| p.stairway == id)
+    }
+
+    /// `robot`'s verdict on stairway `id`, if it rests on a floor.
+    pub fn verdict(&self, robot: &str, id: usize) -> Option<&Verdict> {
+        let (i, _) = self.portal_of(id)?;
+        self.verdicts.iter().find(|(r, _)| r.name == robot).and_then(|(_, v)| v.get(i))
+    }
+
+    /// The report's `stairways` array.
+    pub fn stairways_json(&self) -> Vec<Value> {
+        self.mapper.stairways().into_iter().map(|m| self.stairway_json(m)).collect()
+    }
+
+    /// One entry of the report's `stairways`.
+    pub fn stairway_json(&self, m: &StairwayModel) -> Value {
+        serde_json::to_value(self.stairway_report(m)).unwrap_or(Value::Null)
+    }
+
+    /// One entry of the report's `stairways`, typed.
+    pub fn stairway_report(&self, m: &StairwayModel) -> StairwayReport {
+        let traversable = self
+            .verdicts
+            .iter()
+            .map(|(robot, _)| {
+                let entry = match self.verdict(&robot.name, m.id) {
+                    Some(v) => Traversable::of(v),
+                    None => Traversable::unanchored(),
+                };
+                (robot.name.clone(), entry)
+            })
+            .collect();
+        let p = self.portal_of(m.id).map(|(_, p)| p);
+        let e = &m.std_error;
+        StairwayReport {
+            id: m.id,
+            observations: m.observations,
+            centroid_m: m.centroid_m,
+            size_m: Size { height: m.size_m[0], width: m.size_m[1], depth: m.size_m[2] },
+            yaw_rad: m.yaw_rad,
+            pitch_deg: m.pitch_deg,
+            step_height_m: m.step_height_m,
+            step_depth_m: m.step_depth_m,
+            step_count: m.step_count,
+            bottom_m: m.bottom_m,
+            top_m: m.top_m,
+            std_error: ReportStdErrors {
+                step_height_m: e.step_height_m,
+                step_depth_m: e.step_depth_m,
+                width_m: e.width_m,
+                pitch_deg: e.pitch_deg,
+            },
+            converged: m.converged,
+            bottom_floor: p.map(|p| p.bottom_floor),
+            top_floor: p.and_then(|p| p.top_floor),
+            traversable,
         }
-        let p = portal.map(|i| &self.portals[i]);
-        json!({
-            "id": m.id,
-            "observations": m.observations,
-            "centroid_m": m.centroid_m,
-            "size_m": { "height": m.size_m[0], "width": m.size_m[1], "depth": m.size_m[2] },
-            "yaw_rad": m.yaw_rad,
-            "pitch_deg": m.pitch_deg,
-            "step_height_m": m.step_height_m,
-            "step_depth_m": m.step_depth_m,
-            "step_count": m.step_count,
-            "bottom_m": m.bottom_m,
-            "top_m": m.top_m,
-            "std_error": m.std_error,
-            "converged": m.converged,
-            "bottom_floor": p.map(|p| p.bottom_floor),
-            "top_floor": p.and_then(|p| p.top_floor),
-            "traversable": traversable,
-        })
+    }
+}
+
+/// One entry of the report's `stairways` (DESIGN.md): what `report.json`
+/// holds and what a node publishes on `stairway/<robot-id>/stairways`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StairwayReport {
+    /// The model's id (stable within one run of one robot).
+    pub id: usize,
+    /// Detector observations aggregated.
+    pub observations: usize,
+    /// Bounding-box centroid in the map frame \[m\].
+    pub centroid_m: [f64; 3],
+    /// Bounding-box size \[m\].
+    pub size_m: Size,
+    /// Direction of ascent, from the map's x axis \[rad\].
+    pub yaw_rad: f64,
+    /// Slope \[deg\].
+    pub pitch_deg: f64,
+    /// Riser height \[m\].
+    pub step_height_m: f64,
+    /// Tread depth \[m\].
+    pub step_depth_m: f64,
+    /// Steps seen.
+    pub step_count: u32,
+    /// Foot of the flight, on the floor \[m\].
+    pub bottom_m: [f64; 3],
+    /// Head of the flight \[m\].
+    pub top_m: [f64; 3],
+    /// Standard errors (`null` where unknown).
+    pub std_error: ReportStdErrors,
+    /// Whether the estimates are stable over the last refits.
+    pub converged: bool,
+    /// The floor at its foot, when mapped.
+    #[serde(default)]
+    pub bottom_floor: Option<usize>,
+    /// The floor at its head, when mapped.
+    #[serde(default)]
+    pub top_floor: Option<usize>,
+    /// Each robot's verdict, by robot name.
+    #[serde(default)]
+    pub traversable: BTreeMap<String, Traversable>,
+}
+
+impl StairwayReport {
+    /// Why this entry cannot be a stairway, if it cannot: a value that is
+    /// not finite or out of its range.
+    pub fn problem(&self) -> Option<String> {
+        let finite = [self.yaw_rad, self.pitch_deg, self.step_height_m, self.step_depth_m, self.size_m.height]
+            .into_iter()
+            .chain([self.size_m.width, self.size_m.depth])
+            .chain(self.centroid_m)
+            .chain(self.bottom_m)
+            .chain(self.top_m)
+            .all(f64::is_finite);
+        if !finite {
+            return Some(format!("stairway {}: a value is not a finite number", self.id));
+        }
+        let far = self.centroid_m.iter().chain(&self.bottom_m).chain(&self.top_m).any(|v| v.abs() > 1e5);
+        if far {
+            return Some(format!("stairway {}: a position lies beyond 100 km", self.id));
+        }
+        if !(0.0..=90.0).contains(&self.pitch_deg)
+            || !(0.0..=2.0).contains(&self.step_height_m)
+            || !(0.0..=5.0).contains(&self.step_depth_m)
+            || [self.size_m.height, self.size_m.width, self.size_m.depth].iter().any(|v| !(0.0..=1000.0).contains(v))
+        {
+            return Some(format!("stairway {}: pitch, step or size out of range", self.id));
+        }
+        let e = &self.std_error;
+        if [e.step_height_m, e.step_depth_m, e.width_m, e.pitch_deg].iter().any(|v| *v < 0.0) {
+            return Some(format!("stairway {}: a negative standard error", self.id));
+        }
+        None
+    }
+
+    /// The standard errors as the plugin holds them.
+    pub fn std_errors(&self) -> stairway_plugin::StdErrors {
+        let e = &self.std_error;
+        stairway_plugin::StdErrors {
+            step_height_m: e.step_height_m,
+            step_depth_m: e.step_depth_m,
+            width_m: e.width_m,
+            pitch_deg: e.pitch_deg,
+        }
+    }
+
+    /// This stairway as a portal from floor `bottom` to `top`.
+    pub fn portal(&self, bottom: usize, top: Option<usize>) -> Portal {
+        Portal {
+            stairway: self.id,
+            name: None,
+            bottom_floor: bottom,
+            top_floor: top,
+            bottom_m: self.bottom_m,
+            top_m: self.top_m,
+            step_height_m: self.step_height_m,
+            step_depth_m: self.step_depth_m,
+            width_m: self.size_m.width,
+            pitch_deg: self.pitch_deg,
+            step_count: self.step_count,
+            std_error: self.std_errors(),
+        }
+    }
+}
+
+/// A bounding box's size \[m\].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Size {
+    /// Vertical.
+    pub height: f64,
+    /// Across the flight.
+    pub width: f64,
+    /// Along the flight.
+    pub depth: f64,
+}
+
+/// The report's standard errors; JSON `null` (an unknown error) reads as NaN.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReportStdErrors {
+    /// Step height \[m\].
+    #[serde(deserialize_with = "nan_if_null")]
+    pub step_height_m: f64,
+    /// Step depth \[m\].
+    #[serde(deserialize_with = "nan_if_null")]
+    pub step_depth_m: f64,
+    /// Width \[m\].
+    #[serde(deserialize_with = "nan_if_null")]
+    pub width_m: f64,
+    /// Pitch \[deg\].
+    #[serde(deserialize_with = "nan_if_null")]
+    pub pitch_deg: f64,
+}
+
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// One robot's verdict in the report.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Traversable {
+    /// Whether its planner may use the stairway.
+    pub ok: bool,
+    /// Why not, or what is uncertain.
+    pub reasons: Vec<String>,
+    /// The outcome before the uncertainty policy (absent when unanchored).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outcome: Option<stairway_costmap::Traversability>,
+    /// Probability of being within every limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub probability: Option<f64>,
+    /// Cost of the traversal.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cost: Option<f64>,
+}
+
+impl Traversable {
+    /// The entry of a verdict.
+    pub fn of(v: &Verdict) -> Self {
+        Self {
+            ok: v.ok,
+            reasons: v.reasons.clone(),
+            outcome: Some(v.outcome),
+            probability: Some(v.probability),
+            cost: v.cost,
+        }
+    }
+
+    /// The entry of a stairway that rests on no mapped floor.
+    pub fn unanchored() -> Self {
+        Self {
+            ok: false,
+            reasons: vec!["the stairway rests on no mapped floor".into()],
+            outcome: None,
+            probability: None,
+            cost: None,
+        }
     }
 }
 
@@ -132,6 +413,7 @@ pub fn run(
     let mut skipped: BTreeMap<&'static str, usize> = BTreeMap::new();
     let mut skip_log = Vec::new();
     let mut count = 0;
+    let mut gate = PoseGate::default();
     let started = Instant::now();
     let mut skip = |reason: &'static str, detail: String, log: &mut Vec<String>| {
         *skipped.entry(reason).or_default() += 1;
@@ -153,6 +435,10 @@ pub fn run(
             skip("no_pose", format!("frame at {:.3} s: no camera pose at its stamp", frame.stamp_s), &mut skip_log);
             continue;
         };
+        if let Err(s) = gate.check(frame.stamp_s, &pose) {
+            skip(s.reason, s.detail, &mut skip_log);
+            continue;
+        }
         on_frame(&frame);
         if let Err(e) = mapper.feed(&frame.depth, &frame.camera, &pose) {
             let reason = match e {
@@ -165,8 +451,7 @@ pub fn run(
     let seconds = started.elapsed().as_secs_f64();
     mapper.finish();
     let portals = mapper.portals();
-    let config = VerdictConfig::default();
-    let verdicts = robots.iter().map(|r| (r.clone(), portals.iter().map(|p| judge(r, p, &config)).collect())).collect();
+    let verdicts = judge_all(robots, &portals);
     let (_, detections) = mapper.counts();
     Ok(RunResult {
         frame_id: frame_id.to_owned(),

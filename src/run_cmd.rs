@@ -47,6 +47,28 @@ pub struct RunArgs {
     /// Print the report as JSON instead of a summary.
     #[arg(long)]
     json: bool,
+    /// Play the recording into Zenoh instead (each topic on its key without
+    /// the leading slash), for a `stairway node` to take.
+    #[arg(long)]
+    publish: bool,
+    /// With `--publish`: speed, 1 as recorded, 0 as fast as possible.
+    #[arg(long, default_value_t = 1.0)]
+    rate: f64,
+    /// With `--publish`: the bridge namespace to put the topics under.
+    #[arg(long)]
+    namespace: Option<String>,
+    /// With `--publish`: Zenoh endpoint to connect to (repeatable).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// With `--publish`: Zenoh endpoint to listen on (repeatable).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// With `--publish`: a Zenoh config file (JSON5).
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+    /// With `--publish`: turn multicast scouting off.
+    #[arg(long)]
+    no_multicast: bool,
 }
 
 /// The profiles shipped in `maps/robots/`, built into the binary for runs outside the repository.
@@ -104,6 +126,16 @@ fn progress_bar(len: usize) -> ProgressBar {
 }
 
 pub fn run(args: &RunArgs) -> Result<()> {
+    if args.publish {
+        let zenoh = crate::live_cmd::ZenohFlags {
+            zenoh_config: args.zenoh_config.clone(),
+            connect: args.connect.clone(),
+            listen: args.listen.clone(),
+            no_multicast: args.no_multicast,
+            mode: None,
+        };
+        return crate::live_cmd::publish(&args.input, &zenoh, args.rate, args.namespace.clone());
+    }
     let robots = robots(&args.robot)?;
     let config = mapper_config(args.config.as_deref())?;
     if !args.input.exists() {

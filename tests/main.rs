@@ -14,3 +14,4 @@ mod rosbag;
 mod run;
 mod sim;
 mod sim_recording;
+mod zenoh;

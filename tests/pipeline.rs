@@ -66,10 +66,8 @@ fn the_lab_splits_into_its_floors_and_anchors_each_flight_between_the_right_two(
     let b = building::load(Path::new("maps/three-floor-lab/building.toml")).unwrap();
     // The robot sweeps the street, the ground floor and the first floor in turn
     // (carried between them); the second floor, behind the locked door, it never sees.
-    let sims: Vec<Simulation> = ["street", "ground", "first"]
-        .iter()
-        .map(|f| Simulation::new(&b, SimConfig { floor: Some((*f).into()), ..SimConfig::default() }).unwrap())
-        .collect();
+    let configs = ["street", "ground", "first"].map(|f| SimConfig { floor: Some(f.into()), ..SimConfig::default() });
+    let sims = Simulation::sequence(&b, configs.to_vec()).unwrap();
     let result =
         pipeline::run(office_input(&sims), "map", MapperConfig::default(), &[], &mut |_| {}, &mut |_| {}).unwrap();
     let floors = result.mapper.floors();

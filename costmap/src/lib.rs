@@ -25,12 +25,14 @@
 //! ```
 
 pub mod costmap;
+pub mod floors;
 pub mod frontier;
 pub mod graph;
 pub mod robot;
 pub mod verdict;
 
 pub use costmap::{Costmap, INSCRIBED, LETHAL, NO_INFORMATION};
+pub use floors::{FloorGraph, FloorLink};
 pub use frontier::{frontiers, Frontier, FrontierGoal, FrontierTarget};
 pub use graph::{FloorPlanner, Plan, PlanError, PortalSlot, PortalUse, Waypoint};
 pub use robot::{ProfileError, RobotProfile};

@@ -90,11 +90,143 @@ pub fn mcap_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
     Ok(files)
 }
 
+/// A channel of an MCAP file.
 #[derive(Clone, Debug)]
-struct ChannelInfo {
-    topic: String,
-    type_name: String,
-    cdr: bool,
+pub struct ChannelInfo {
+    /// Its topic (`/camera/depth/image_raw`).
+    pub topic: String,
+    /// Its schema's name (`sensor_msgs/msg/Image`).
+    pub type_name: String,
+    /// Whether its messages are CDR.
+    pub cdr: bool,
+}
+
+/// One message of a recording, raw.
+#[derive(Clone, Debug)]
+pub struct RawMessage {
+    /// Its channel.
+    pub channel: ChannelInfo,
+    /// When it was recorded \[ns\].
+    pub log_time_ns: u64,
+    /// Its payload (CDR with the encapsulation header, for ROS 2 bags).
+    pub data: Vec<u8>,
+}
+
+/// Streams the messages of one or more MCAP files, record by record
+/// (mcap's sans-io reader over plain file reads). Reading stops at the
+/// first corrupt or cut record, which is kept in [`McapMessages::error`].
+pub struct McapMessages {
+    files: VecDeque<PathBuf>,
+    current: Option<(PathBuf, File, LinearReader, u64)>,
+    schemas: HashMap<u16, String>,
+    channels: HashMap<u16, ChannelInfo>,
+    /// The first fatal error (a corrupt or cut file).
+    pub error: Option<BagError>,
+    /// Messages read.
+    pub messages: usize,
+}
+
+impl McapMessages {
+    /// Opens an MCAP file or a rosbag2 folder.
+    pub fn open(path: &Path) -> Result<Self, BagError> {
+        Ok(Self {
+            files: mcap_files(path)?.into(),
+            current: None,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            error: None,
+            messages: 0,
+        })
+    }
+
+    /// Every channel seen so far.
+    pub fn channels(&self) -> impl Iterator<Item = &ChannelInfo> {
+        self.channels.values()
+    }
+
+    /// The file being read, if any.
+    pub fn current_file(&self) -> Option<&Path> {
+        self.current.as_ref().map(|c| c.0.as_path())
+    }
+
+    /// Stops reading (the rest is not read).
+    pub fn stop(&mut self) {
+        self.files.clear();
+        self.current = None;
+    }
+
+    /// The next message; `None` at the end of all files or at the first error.
+    pub fn next_message(&mut self) -> Option<RawMessage> {
+        loop {
+            if self.current.is_none() {
+                let path = self.files.pop_front()?;
+                match File::open(&path) {
+                    Ok(f) => self.current = Some((path, f, LinearReader::new(), 0)),
+                    Err(e) => {
+                        self.error = Some(BagError::Open { path, message: e.to_string() });
+                        return None;
+                    }
+                }
+            }
+            let (path, file, reader, offset) = self.current.as_mut()?;
+            let Some(event) = reader.next_event() else {
+                self.current = None;
+                continue;
+            };
+            let record = match event {
+                Ok(LinearReadEvent::ReadRequest(n)) => {
+                    match file.read(reader.insert(n)) {
+                        Ok(k) => {
+                            reader.notify_read(k);
+                            *offset += k as u64;
+                        }
+                        Err(e) => {
+                            let (path, offset) = (path.clone(), *offset);
+                            self.fail(path, offset, e.to_string());
+                            return None;
+                        }
+                    }
+                    continue;
+                }
+                Ok(LinearReadEvent::Record { opcode, data }) => {
+                    mcap::parse_record(opcode, data).map(|r| r.into_owned())
+                }
+                Err(e) => Err(e),
+            };
+            match record {
+                Ok(Record::Schema { header, .. }) => {
+                    self.schemas.insert(header.id, header.name);
+                }
+                Ok(Record::Channel(c)) => {
+                    let type_name = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                    self.channels
+                        .insert(c.id, ChannelInfo { topic: c.topic, type_name, cdr: c.message_encoding == "cdr" });
+                }
+                Ok(Record::Message { header, data }) => {
+                    let Some(channel) = self.channels.get(&header.channel_id) else {
+                        continue;
+                    };
+                    self.messages += 1;
+                    return Some(RawMessage {
+                        channel: channel.clone(),
+                        log_time_ns: header.log_time,
+                        data: data.into_owned(),
+                    });
+                }
+                Ok(_) => {}
+                Err(e) => {
+                    let (path, offset) = (path.clone(), *offset);
+                    self.fail(path, offset, e.to_string());
+                    return None;
+                }
+            }
+        }
+    }
+
+    fn fail(&mut self, path: PathBuf, offset: u64, message: String) {
+        self.stop();
+        self.error = Some(BagError::Corrupt { path, offset, message, frames: 0 });
+    }
 }
 
 struct Pending {
@@ -105,11 +237,8 @@ struct Pending {
 
 /// Streams input frames out of one or more MCAP files.
 pub struct BagFrames {
-    files: VecDeque<PathBuf>,
-    current: Option<(PathBuf, File, LinearReader, u64)>,
+    messages: McapMessages,
     options: BagOptions,
-    schemas: HashMap<u16, String>,
-    channels: HashMap<u16, ChannelInfo>,
     depth_topic: Option<String>,
     info: Option<CameraInfo>,
     tf: TfBuffer,
@@ -130,15 +259,11 @@ const MAX_PENDING: usize = 30;
 impl BagFrames {
     /// Opens an MCAP file or a rosbag2 folder.
     pub fn open(path: &Path, options: BagOptions) -> Result<Self, BagError> {
-        let files = mcap_files(path)?.into();
         let tf = TfBuffer::default();
         Ok(Self {
-            files,
-            current: None,
+            messages: McapMessages::open(path)?,
             depth_topic: options.depth_topic.clone(),
             options,
-            schemas: HashMap::new(),
-            channels: HashMap::new(),
             info: None,
             tf,
             pending: VecDeque::new(),
@@ -155,75 +280,23 @@ impl BagFrames {
         self.undecodable
     }
 
-    /// Reads records until one message is handled; false at the end of all files.
+    /// Reads until one message is handled; false at the end of all files.
     fn pump(&mut self) -> bool {
-        loop {
-            if self.current.is_none() {
-                let Some(path) = self.files.pop_front() else {
-                    return false;
-                };
-                match File::open(&path) {
-                    Ok(f) => self.current = Some((path, f, LinearReader::new(), 0)),
-                    Err(e) => {
-                        self.error = Some(BagError::Open { path, message: e.to_string() });
-                        return false;
-                    }
-                }
+        match self.messages.next_message() {
+            Some(m) => {
+                self.handle(&m.channel, &m.data);
+                true
             }
-            let Some((path, file, reader, offset)) = self.current.as_mut() else {
-                return false;
-            };
-            let Some(event) = reader.next_event() else {
-                self.current = None;
-                continue;
-            };
-            let record = match event {
-                Ok(LinearReadEvent::ReadRequest(n)) => {
-                    match file.read(reader.insert(n)) {
-                        Ok(k) => {
-                            reader.notify_read(k);
-                            *offset += k as u64;
-                        }
-                        Err(e) => {
-                            let (path, offset) = (path.clone(), *offset);
-                            self.fail(path, offset, e.to_string());
-                            return false;
-                        }
+            None => {
+                if let Some(mut e) = self.messages.error.take() {
+                    if let BagError::Corrupt { frames, .. } = &mut e {
+                        *frames = self.frames_read;
                     }
-                    continue;
+                    self.error.get_or_insert(e);
                 }
-                Ok(LinearReadEvent::Record { opcode, data }) => {
-                    mcap::parse_record(opcode, data).map(|r| r.into_owned())
-                }
-                Err(e) => Err(e),
-            };
-            match record {
-                Ok(Record::Schema { header, .. }) => {
-                    self.schemas.insert(header.id, header.name);
-                }
-                Ok(Record::Channel(c)) => {
-                    let type_name = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
-                    self.channels
-                        .insert(c.id, ChannelInfo { topic: c.topic, type_name, cdr: c.message_encoding == "cdr" });
-                }
-                Ok(Record::Message { header, data }) => {
-                    self.handle(header.channel_id, &data);
-                    return true;
-                }
-                Ok(_) => {}
-                Err(e) => {
-                    let (path, offset) = (path.clone(), *offset);
-                    self.fail(path, offset, e.to_string());
-                    return false;
-                }
+                false
             }
         }
-    }
-
-    fn fail(&mut self, path: PathBuf, offset: u64, message: String) {
-        self.current = None;
-        self.files.clear();
-        self.error = Some(BagError::Corrupt { path, offset, message, frames: self.frames_read });
     }
 
     fn choose_depth_topic(&mut self) -> Option<String> {
@@ -231,7 +304,7 @@ impl BagFrames {
             return self.depth_topic.clone();
         }
         let images: Vec<&str> =
-            self.channels.values().filter(|c| c.type_name == types::IMAGE).map(|c| c.topic.as_str()).collect();
+            self.messages.channels().filter(|c| c.type_name == types::IMAGE).map(|c| c.topic.as_str()).collect();
         let depth: Vec<&str> = images.iter().copied().filter(|t| t.contains("depth")).collect();
         let pick = match (images.as_slice(), depth.as_slice()) {
             ([one], _) | (_, [one]) => Some((*one).to_owned()),
@@ -240,22 +313,18 @@ impl BagFrames {
         if pick.is_none() && self.error.is_none() {
             let mut all: Vec<&str> = images.clone();
             all.sort_unstable();
-            let path = self.current.as_ref().map(|c| c.0.clone()).unwrap_or_default();
+            let path = self.messages.current_file().map(Path::to_owned).unwrap_or_default();
             self.error = Some(BagError::Topics {
                 path,
                 message: format!("several image topics ({}): name the depth one with --depth-topic", all.join(", ")),
             });
-            self.files.clear();
-            self.current = None;
+            self.messages.stop();
         }
         self.depth_topic = pick;
         self.depth_topic.clone()
     }
 
-    fn handle(&mut self, channel: u16, data: &[u8]) {
-        let Some(c) = self.channels.get(&channel).cloned() else {
-            return;
-        };
+    fn handle(&mut self, c: &ChannelInfo, data: &[u8]) {
         if !c.cdr {
             return;
         }

@@ -219,6 +219,151 @@ pub struct Odometry {
     pub twist: TwistWithCovariance,
 }
 
+/// `builtin_interfaces/msg/Duration`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Duration {
+    /// Seconds.
+    pub sec: i32,
+    /// Nanoseconds.
+    pub nanosec: u32,
+}
+
+/// `std_msgs/msg/ColorRGBA`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ColorRgba {
+    /// Red, 0-1.
+    pub r: f32,
+    /// Green, 0-1.
+    pub g: f32,
+    /// Blue, 0-1.
+    pub b: f32,
+    /// Opacity, 0-1.
+    pub a: f32,
+}
+
+/// `nav_msgs/msg/MapMetaData`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MapMetaData {
+    /// When the map was made.
+    pub map_load_time: Time,
+    /// Cell size \[m\].
+    pub resolution: f32,
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// The pose of cell (0, 0)'s corner in the map frame.
+    pub origin: Pose,
+}
+
+/// `nav_msgs/msg/OccupancyGrid`: row-major from the origin, -1 unknown,
+/// 0-100 occupancy probability (or nav2's costmap values scaled to 0-100).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct OccupancyGridMsg {
+    /// Header: the map frame.
+    pub header: Header,
+    /// Geometry.
+    pub info: MapMetaData,
+    /// Cells.
+    pub data: Vec<i8>,
+}
+
+/// `sensor_msgs/msg/CompressedImage` (a marker's texture; Stairway leaves it empty).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CompressedImage {
+    /// Header.
+    pub header: Header,
+    /// `jpeg`, `png`, ...
+    pub format: String,
+    /// Bytes.
+    #[serde(with = "serde_bytes")]
+    pub data: Vec<u8>,
+}
+
+/// `visualization_msgs/msg/UVCoordinate`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct UvCoordinate {
+    /// u.
+    pub u: f32,
+    /// v.
+    pub v: f32,
+}
+
+/// `visualization_msgs/msg/MeshFile`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MeshFile {
+    /// Name.
+    pub filename: String,
+    /// Bytes.
+    #[serde(with = "serde_bytes")]
+    pub data: Vec<u8>,
+}
+
+/// `visualization_msgs/msg/Marker`, in the layout of ROS 2 Humble and
+/// later (with the texture and mesh-file fields).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Marker {
+    /// Header.
+    pub header: Header,
+    /// Namespace.
+    pub ns: String,
+    /// Id within the namespace.
+    pub id: i32,
+    /// Shape ([`Marker::CUBE`], [`Marker::LINE_LIST`], ...).
+    #[serde(rename = "type")]
+    pub kind: i32,
+    /// 0 add, 2 delete, 3 delete all.
+    pub action: i32,
+    /// Pose.
+    pub pose: Pose,
+    /// Size \[m\] (line width in x for lines).
+    pub scale: Vector3,
+    /// Colour.
+    pub color: ColorRgba,
+    /// Lifetime (0: forever).
+    pub lifetime: Duration,
+    /// Whether it moves with its frame.
+    pub frame_locked: bool,
+    /// Points for lines and lists.
+    pub points: Vec<Vector3>,
+    /// Per-point colours.
+    pub colors: Vec<ColorRgba>,
+    /// Texture URI.
+    pub texture_resource: String,
+    /// Texture.
+    pub texture: CompressedImage,
+    /// Texture coordinates.
+    pub uv_coordinates: Vec<UvCoordinate>,
+    /// Text for [`Marker::TEXT_VIEW_FACING`].
+    pub text: String,
+    /// Mesh URI.
+    pub mesh_resource: String,
+    /// Mesh.
+    pub mesh_file: MeshFile,
+    /// Whether the mesh brings its own materials.
+    pub mesh_use_embedded_materials: bool,
+}
+
+impl Marker {
+    /// A box.
+    pub const CUBE: i32 = 1;
+    /// Pairs of points, each a segment.
+    pub const LINE_LIST: i32 = 5;
+    /// A label that faces the viewer.
+    pub const TEXT_VIEW_FACING: i32 = 9;
+    /// Adds or replaces.
+    pub const ADD: i32 = 0;
+    /// Deletes every marker of the namespace.
+    pub const DELETE_ALL: i32 = 3;
+}
+
+/// `visualization_msgs/msg/MarkerArray`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct MarkerArray {
+    /// Markers.
+    pub markers: Vec<Marker>,
+}
+
 /// A message that is not valid CDR of its type.
 #[derive(Debug, thiserror::Error)]
 #[error("{type_name}: not valid CDR ({source})")]
@@ -250,6 +395,10 @@ pub mod types {
     pub const TF: &str = "tf2_msgs/msg/TFMessage";
     /// Odometry.
     pub const ODOMETRY: &str = "nav_msgs/msg/Odometry";
+    /// 2D maps and costmaps.
+    pub const OCCUPANCY_GRID: &str = "nav_msgs/msg/OccupancyGrid";
+    /// RViz markers.
+    pub const MARKER_ARRAY: &str = "visualization_msgs/msg/MarkerArray";
 }
 
 const SEPARATOR: &str = "================================================================================\n";

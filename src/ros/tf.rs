@@ -86,6 +86,23 @@ impl TfBuffer {
         self.latest_s = self.latest_s.max(stamp_s);
     }
 
+    /// Forgets dynamic samples older than `stamp_s`, keeping each link's
+    /// newest one older than it (so a lookup at `stamp_s` still
+    /// interpolates): a live buffer stays bounded, as tf2's 10 s cache.
+    pub fn forget_before(&mut self, stamp_s: f64) {
+        for link in self.dynamic.values_mut() {
+            let older = link.samples.partition_point(|s| s.stamp_s < stamp_s);
+            if older > 1 {
+                link.samples.drain(..older - 1);
+            }
+        }
+    }
+
+    /// Dynamic samples held, over all links.
+    pub fn sample_count(&self) -> usize {
+        self.dynamic.values().map(|l| l.samples.len()).sum()
+    }
+
     /// The newest dynamic stamp seen \[s\].
     pub fn latest_s(&self) -> f64 {
         self.latest_s

@@ -159,6 +159,20 @@ pub struct Simulation {
 }
 
 impl Simulation {
+    /// Recordings made one after the other by one robot (carried between
+    /// floors): each starts a second after the one before it ends, so
+    /// their stamps keep increasing.
+    pub fn sequence(building: &Building, configs: Vec<SimConfig>) -> Result<Vec<Self>, SimError> {
+        let mut out: Vec<Self> = Vec::with_capacity(configs.len());
+        for mut config in configs {
+            if let Some(last) = out.last() {
+                config.start_time_s = last.stamp_s(last.len()) + 1.0;
+            }
+            out.push(Self::new(building, config)?);
+        }
+        Ok(out)
+    }
+
     /// Plans the trajectory and odometry of a simulated recording.
     pub fn new(building: &Building, config: SimConfig) -> Result<Self, SimError> {
         config.camera.validate()?;

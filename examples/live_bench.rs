@@ -1,0 +1,231 @@
+//! Measures the node and the fleet merger on real Zenoh sessions over
+//! loopback (a router, as `zenohd`, and clients):
+//!
+//! 1. latency from a depth message in to the stairway update out (median
+//!    and 99th percentile), with 640 x 480 depth at 30 Hz: each update
+//!    carries the stamp of the frame that changed it as an attachment;
+//! 2. the input rate one node sustains: the same frames at 30, 60 and
+//!    120 Hz and as fast as the transport takes them, with the frames
+//!    processed and dropped as stale at each;
+//! 3. stairway updates per second the fleet merger takes with ten robots
+//!    publishing their stairway arrays as fast as they can.
+//!
+//! Run: `cargo run --release --example live_bench`
+
+use std::collections::HashMap;
+use std::net::TcpListener;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use stairway::live::fleet::{FleetConfig, FleetService};
+use stairway::live::node::{Node, NodeOptions};
+use stairway::live::player::wait_for_match;
+use stairway::live::session::ZenohArgs;
+use stairway::ros::bag::McapMessages;
+use stairway::sim::{SimConfig, Simulation};
+use stairway_costmap::RobotProfile;
+use zenoh::qos::CongestionControl;
+use zenoh::{Session, Wait};
+
+fn open(mode: &str, listen: &[String], connect: &[String]) -> anyhow::Result<Session> {
+    ZenohArgs::loopback(listen, connect).with_mode(mode).open()
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    sorted.get(((sorted.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(f64::NAN)
+}
+
+struct Run {
+    processed: u64,
+    dropped: u64,
+    frames_in: u64,
+    seconds: f64,
+    latencies_ms: Vec<f64>,
+}
+
+/// Plays `messages` into a fresh node at `hz` depth frames per second (0: unpaced).
+fn run_node(endpoint: &str, messages: &[(String, u64, Vec<u8>)], hz: f64, id: &str) -> anyhow::Result<Run> {
+    let spot = RobotProfile::load(Path::new("maps/robots/spot.toml"))?;
+    let node = Node::start(open("client", &[], &[endpoint.to_owned()])?, NodeOptions::new(id, spot))?;
+    let session = open("client", &[], &[endpoint.to_owned()])?;
+    let sent: Arc<Mutex<HashMap<u64, Instant>>> = Arc::default();
+    let latencies: Arc<Mutex<Vec<f64>>> = Arc::default();
+    let (s, l) = (sent.clone(), latencies.clone());
+    let subscriber = session
+        .declare_subscriber(format!("stairway/{id}/stairways"))
+        .callback(move |sample: zenoh::sample::Sample| {
+            let Some(a) = sample.attachment() else { return };
+            let bytes = a.to_bytes();
+            let Ok(stamp) = <[u8; 8]>::try_from(bytes.as_ref()) else { return };
+            let ns = (f64::from_le_bytes(stamp) * 1e9).round() as u64;
+            let at = s.lock().ok().and_then(|m| m.get(&ns).copied());
+            if let (Some(at), Ok(mut l)) = (at, l.lock()) {
+                l.push(at.elapsed().as_secs_f64() * 1e3);
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut publishers = HashMap::new();
+    for (topic, _, _) in messages {
+        if !publishers.contains_key(topic) {
+            let p = session
+                .declare_publisher(topic.trim_start_matches('/').to_owned())
+                .congestion_control(CongestionControl::Block)
+                .wait()
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            publishers.insert(topic.clone(), p);
+        }
+    }
+    let depth = publishers.get("/camera/depth/image_raw").ok_or_else(|| anyhow::anyhow!("no depth topic"))?;
+    if !wait_for_match(depth, Duration::from_secs(10)) {
+        anyhow::bail!("the node's subscriber never matched");
+    }
+    let started = Instant::now();
+    let mut frame = 0u32;
+    for (topic, stamp_ns, data) in messages {
+        if topic == "/camera/depth/image_raw" {
+            if hz > 0.0 {
+                let due = started + Duration::from_secs_f64(f64::from(frame) / hz);
+                if let Some(w) = due.checked_duration_since(Instant::now()) {
+                    std::thread::sleep(w);
+                }
+            }
+            frame += 1;
+            if let Ok(mut m) = sent.lock() {
+                m.insert(*stamp_ns, Instant::now());
+            }
+        }
+        if let Some(p) = publishers.get(topic) {
+            p.put(data.clone()).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+    }
+    // Until the node has taken the last frame.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut state = node.state();
+    while Instant::now() < deadline {
+        state = node.state();
+        let s = state.as_ref().map(|s| &s.status);
+        if s.is_some_and(|s| {
+            s.frames_in == u64::from(frame)
+                && s.frames_processed + s.frames_dropped + s.skipped.values().sum::<u64>() >= s.frames_in
+        }) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    drop(subscriber);
+    let status = state.map(|s| s.status).unwrap_or_default();
+    node.shutdown()?;
+    session.close().wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut latencies_ms = latencies.lock().map(|l| l.clone()).unwrap_or_default();
+    latencies_ms.sort_by(f64::total_cmp);
+    Ok(Run {
+        processed: status.frames_processed,
+        dropped: status.frames_dropped,
+        frames_in: status.frames_in,
+        seconds,
+        latencies_ms,
+    })
+}
+
+fn main() -> anyhow::Result<()> {
+    println!("Simulating the office's lobby approach (640 x 480 depth, 30 Hz) into a rosbag2 folder...");
+    let building = stairway::building::load(Path::new("maps/two-floor-office/building.toml"))?;
+    let sim = Simulation::new(&building, SimConfig { route: Some("lobby-approach".into()), ..SimConfig::default() })?;
+    let dir = std::env::temp_dir().join(format!("stairway-live-bench-{}", std::process::id()));
+    stairway::record::write_rosbag(&sim, &building, &dir, &mut |_, _| {}).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut reader = McapMessages::open(&dir)?;
+    let mut messages = Vec::new();
+    while let Some(m) = reader.next_message() {
+        messages.push((m.channel.topic, m.log_time_ns, m.data));
+    }
+    let _removed = std::fs::remove_dir_all(&dir);
+    let frames = messages.iter().filter(|m| m.0 == "/camera/depth/image_raw").count();
+
+    let port = TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let router = open("router", std::slice::from_ref(&endpoint), &[])?;
+
+    println!("\n1-2. One node, {frames} frames, at several input rates:");
+    println!(
+        "{:>10} {:>10} {:>10} {:>10} {:>12} {:>14} {:>12}",
+        "input Hz", "frames in", "processed", "dropped", "processed/s", "latency p50 ms", "p99 ms"
+    );
+    for (k, hz) in [30.0, 60.0, 120.0, 0.0].into_iter().enumerate() {
+        let r = run_node(&endpoint, &messages, hz, &format!("bench{k}"))?;
+        let label = if hz > 0.0 { format!("{hz:.0}") } else { "unpaced".into() };
+        println!(
+            "{label:>10} {:>10} {:>10} {:>10} {:>12.1} {:>14.2} {:>12.2}",
+            r.frames_in,
+            r.processed,
+            r.dropped,
+            r.processed as f64 / r.seconds,
+            percentile(&r.latencies_ms, 0.5),
+            percentile(&r.latencies_ms, 0.99)
+        );
+    }
+
+    println!("\n3. The fleet merger with ten robots publishing their stairway arrays as fast as they can...");
+    let fleet = FleetService::start(open("client", &[], std::slice::from_ref(&endpoint))?, FleetConfig::default())?;
+    let robots: Vec<(Session, zenoh::pubsub::Publisher<'static>, Vec<u8>)> = (0..10)
+        .map(|i| -> anyhow::Result<_> {
+            let s = open("client", &[], std::slice::from_ref(&endpoint))?;
+            let p = s
+                .declare_publisher(format!("stairway/robot{i}/stairways"))
+                .congestion_control(CongestionControl::Block)
+                .wait()
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            // Two stairways per robot, the same two for all, each robot's a little off.
+            let list = serde_json::json!([
+                stairway_json(0, [5.0 + 0.05 * f64::from(i), 1.0, 1.7], 0.175, std::f64::consts::PI),
+                stairway_json(1, [21.0, 11.0 + 0.05 * f64::from(i), 1.7], 0.206, 0.0),
+            ]);
+            Ok((s, p, serde_json::to_vec(&list)?))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    for (_, p, _) in &robots {
+        wait_for_match(p, Duration::from_secs(10));
+    }
+    let before = fleet.state().updates;
+    let started = Instant::now();
+    let run_for = Duration::from_secs(5);
+    std::thread::scope(|scope| {
+        for (_, p, bytes) in &robots {
+            scope.spawn(move || {
+                while started.elapsed() < run_for {
+                    let _put = p.put(bytes.clone()).wait();
+                }
+            });
+        }
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    let state = fleet.state();
+    let merged = state.updates - before;
+    println!(
+        "{merged} updates merged in {:.1} s: {:.0} updates/s; the fleet map holds {} stairways from {} robots",
+        started.elapsed().as_secs_f64() - 0.5,
+        merged as f64 / run_for.as_secs_f64(),
+        state.stairways.len(),
+        state.robots.len()
+    );
+    fleet.shutdown()?;
+    for (s, p, _) in robots {
+        drop(p);
+        s.close().wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    router.close().wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+fn stairway_json(id: usize, c: [f64; 3], h: f64, yaw: f64) -> serde_json::Value {
+    serde_json::json!({
+        "id": id, "observations": 100, "centroid_m": c,
+        "size_m": { "height": 3.5, "width": 1.2, "depth": 5.6 },
+        "yaw_rad": yaw, "pitch_deg": 32.0, "step_height_m": h, "step_depth_m": 0.28, "step_count": 20,
+        "bottom_m": [c[0] - 2.8, c[1], 0.0], "top_m": [c[0] + 2.8, c[1], 3.5],
+        "std_error": { "step_height_m": 0.001, "step_depth_m": 0.002, "width_m": 0.02, "pitch_deg": 0.3 },
+        "converged": true
+    })
+}

@@ -1,0 +1,564 @@
+//! The fleet map: the stairways of several robots, the same physical
+//! stairway merged into one.
+//!
+//! Each robot publishes its whole stairway array on
+//! `stairway/<robot-id>/stairways`. The merger keeps every robot's latest
+//! estimate of each of its stairways (a contribution) and never forgets
+//! one because a robot went quiet or restarted: a new report replaces the
+//! contribution it matches (same robot, same id and place, or same robot
+//! and place), and a contribution the robot itself merged into another
+//! (absent from its report, within reach of one present) is dropped.
+//!
+//! Contributions of different robots lie in one map frame (see the
+//! module [`super`]) and are one stairway when their centroids lie within
+//! [`FleetConfig::merge_m`] and their directions of ascent within
+//! [`FleetConfig::merge_yaw_deg`]. A fleet stairway **fuses the robots'
+//! estimates**, not their observations: step height, depth, width and
+//! pitch are weighted by the inverse of each estimate's variance (its
+//! standard error squared), which treats the robots' errors as
+//! independent; positions and the box are weighted by observation count;
+//! the step count is the largest seen.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::schema::{Contributor, FleetStairway, FleetState, StairwayReport};
+use crate::pipeline::{ReportStdErrors, Size};
+
+/// How stairways are matched.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FleetConfig {
+    /// Centroids closer than this are one stairway \[m\]. Default 1.5.
+    pub merge_m: f64,
+    /// Directions of ascent closer than this are one stairway \[deg\]. Default 30.
+    pub merge_yaw_deg: f64,
+    /// A stairway list larger than this is refused unread \[bytes\]. Default 1 MiB.
+    pub max_payload_bytes: usize,
+    /// A list with more stairways than this is refused. Default 256.
+    pub max_stairways: usize,
+}
+
+impl Default for FleetConfig {
+    fn default() -> Self {
+        Self { merge_m: 1.5, merge_yaw_deg: 30.0, max_payload_bytes: 1 << 20, max_stairways: 256 }
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Contribution {
+    robot: String,
+    report: StairwayReport,
+    last_seen_s: f64,
+    /// The fleet id it was last published under.
+    fleet_id: Option<usize>,
+}
+
+/// Why an update was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum Refusal {
+    /// Larger than [`FleetConfig::max_payload_bytes`].
+    #[error("{robot}: {bytes} bytes, over the limit of {limit}")]
+    TooLarge {
+        /// Sender.
+        robot: String,
+        /// Size.
+        bytes: usize,
+        /// Limit.
+        limit: usize,
+    },
+    /// Not a stairway array.
+    #[error("{robot}: not a stairway array ({message})")]
+    Malformed {
+        /// Sender.
+        robot: String,
+        /// Why.
+        message: String,
+    },
+}
+
+impl Refusal {
+    /// The reason's key in [`FleetState::refused`].
+    pub fn key(&self) -> &'static str {
+        match self {
+            Refusal::TooLarge { .. } => "too_large",
+            Refusal::Malformed { .. } => "malformed",
+        }
+    }
+}
+
+/// Parses a robot's stairway array, refusing it unread when too large,
+/// and refusing it whole when any entry is not a stairway.
+pub fn parse_stairways(robot: &str, payload: &[u8], config: &FleetConfig) -> Result<Vec<StairwayReport>, Refusal> {
+    if payload.len() > config.max_payload_bytes {
+        return Err(Refusal::TooLarge {
+            robot: robot.to_owned(),
+            bytes: payload.len(),
+            limit: config.max_payload_bytes,
+        });
+    }
+    let bad = |message: String| Refusal::Malformed { robot: robot.to_owned(), message };
+    let list: Vec<StairwayReport> = serde_json::from_slice(payload).map_err(|e| bad(e.to_string()))?;
+    if list.len() > config.max_stairways {
+        return Err(bad(format!("{} stairways, over the limit of {}", list.len(), config.max_stairways)));
+    }
+    if let Some(problem) = list.iter().find_map(StairwayReport::problem) {
+        return Err(bad(problem));
+    }
+    Ok(list)
+}
+
+/// The merged map.
+#[derive(Clone, Debug, Default)]
+pub struct FleetMap {
+    config: FleetConfig,
+    contributions: Vec<Contribution>,
+    robots: BTreeMap<String, f64>,
+    next_id: usize,
+    updates: u64,
+    refused: BTreeMap<String, u64>,
+}
+
+fn yaw_gap_deg(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(std::f64::consts::TAU);
+    d.min(std::f64::consts::TAU - d).to_degrees()
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+impl FleetMap {
+    /// An empty map.
+    pub fn new(config: FleetConfig) -> Self {
+        Self { config, ..Self::default() }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &FleetConfig {
+        &self.config
+    }
+
+    fn same_place(&self, a: &StairwayReport, b: &StairwayReport) -> bool {
+        distance(a.centroid_m, b.centroid_m) < self.config.merge_m
+            && yaw_gap_deg(a.yaw_rad, b.yaw_rad) < self.config.merge_yaw_deg
+    }
+
+    /// Counts a refused update.
+    pub fn refuse(&mut self, why: &Refusal) {
+        *self.refused.entry(why.key().to_owned()).or_default() += 1;
+    }
+
+    /// Takes robot `robot`'s stairway list, heard at `now_s` (Unix s).
+    pub fn update(&mut self, robot: &str, list: Vec<StairwayReport>, now_s: f64) {
+        self.updates += 1;
+        self.robots.insert(robot.to_owned(), now_s);
+        let mut matched: Vec<usize> = Vec::new();
+        for report in list {
+            let found = {
+                let mine = |i: usize, c: &Contribution| c.robot == robot && !matched.contains(&i);
+                let near = |c: &Contribution| self.same_place(&c.report, &report);
+                let all = || self.contributions.iter().enumerate();
+                all()
+                    .find(|(i, c)| mine(*i, c) && c.report.id == report.id && near(c))
+                    .or_else(|| all().find(|(i, c)| mine(*i, c) && near(c)))
+                    .map(|(i, _)| i)
+            };
+            match found {
+                Some(i) => {
+                    let c = &mut self.contributions[i];
+                    c.report = report;
+                    c.last_seen_s = now_s;
+                    matched.push(i);
+                }
+                None => {
+                    self.contributions.push(Contribution {
+                        robot: robot.to_owned(),
+                        report,
+                        last_seen_s: now_s,
+                        fleet_id: None,
+                    });
+                    matched.push(self.contributions.len() - 1);
+                }
+            }
+        }
+        // A stairway the robot merged into another of its own is no longer its own.
+        let merged_away: Vec<bool> = (0..self.contributions.len())
+            .map(|i| {
+                let c = &self.contributions[i];
+                c.robot == robot
+                    && !matched.contains(&i)
+                    && matched.iter().any(|&m| self.same_place(&self.contributions[m].report, &c.report))
+            })
+            .collect();
+        let mut gone = merged_away.into_iter();
+        self.contributions.retain(|_| !gone.next().unwrap_or(false));
+    }
+
+    /// The fleet's stairways, fused, with stable ids.
+    pub fn stairways(&mut self) -> Vec<FleetStairway> {
+        let groups = self.groups();
+        let mut out = Vec::with_capacity(groups.len());
+        for group in groups {
+            let id = group.iter().filter_map(|&i| self.contributions[i].fleet_id).min().unwrap_or_else(|| {
+                self.next_id += 1;
+                self.next_id - 1
+            });
+            for &i in &group {
+                self.contributions[i].fleet_id = Some(id);
+            }
+            out.push(self.fuse(id, &group));
+        }
+        out.sort_by_key(|s| s.model.id);
+        out
+    }
+
+    /// The whole state (for the queryable).
+    pub fn state(&mut self) -> FleetState {
+        FleetState {
+            stairways: self.stairways(),
+            robots: self.robots.clone(),
+            updates: self.updates,
+            refused: self.refused.clone(),
+        }
+    }
+
+    /// Contributions grouped by place (single linkage).
+    fn groups(&self) -> Vec<Vec<usize>> {
+        let n = self.contributions.len();
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                if self.same_place(&self.contributions[i].report, &self.contributions[j].report) {
+                    let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                    parent[a.max(b)] = a.min(b);
+                }
+            }
+        }
+        let mut groups: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+        for i in 0..n {
+            let r = root(&mut parent, i);
+            groups.entry(r).or_default().push(i);
+        }
+        groups.into_values().collect()
+    }
+
+    fn fuse(&self, id: usize, group: &[usize]) -> FleetStairway {
+        let members: Vec<&Contribution> = group.iter().map(|&i| &self.contributions[i]).collect();
+        let reports: Vec<&StairwayReport> = members.iter().map(|c| &c.report).collect();
+        let by_obs = |f: &dyn Fn(&StairwayReport) -> f64| {
+            let w: f64 = reports.iter().map(|r| r.observations.max(1) as f64).sum();
+            reports.iter().map(|r| r.observations.max(1) as f64 * f(r)).sum::<f64>() / w
+        };
+        // Inverse-variance weighting; an unknown or zero error counts as the floor given.
+        let fused = |value: &dyn Fn(&StairwayReport) -> f64, se: &dyn Fn(&StairwayReport) -> f64, floor: f64| {
+            let (mut sw, mut swx) = (0.0, 0.0);
+            for r in &reports {
+                let s = se(r);
+                let s = if s.is_finite() { s.max(floor) } else { 10.0 * floor.max(value(r).abs()) };
+                let w = 1.0 / (s * s);
+                sw += w;
+                swx += w * value(r);
+            }
+            (swx / sw, (1.0 / sw).sqrt())
+        };
+        let (h, h_se) = fused(&|r| r.step_height_m, &|r| r.std_error.step_height_m, 1e-3);
+        let (d, d_se) = fused(&|r| r.step_depth_m, &|r| r.std_error.step_depth_m, 1e-3);
+        let (w, w_se) = fused(&|r| r.size_m.width, &|r| r.std_error.width_m, 5e-3);
+        let (p, p_se) = fused(&|r| r.pitch_deg, &|r| r.std_error.pitch_deg, 0.05);
+        let point = |f: &dyn Fn(&StairwayReport) -> [f64; 3]| [0, 1, 2].map(|k| by_obs(&|r| f(r)[k]));
+        // The mean direction of ascent, weighted by observations.
+        let (s, c) = reports.iter().fold((0.0, 0.0), |(s, c), r| {
+            let wt = r.observations.max(1) as f64;
+            (s + wt * r.yaw_rad.sin(), c + wt * r.yaw_rad.cos())
+        });
+        let model = StairwayReport {
+            id,
+            observations: reports.iter().map(|r| r.observations).sum(),
+            centroid_m: point(&|r| r.centroid_m),
+            size_m: Size { height: by_obs(&|r| r.size_m.height), width: w, depth: by_obs(&|r| r.size_m.depth) },
+            yaw_rad: s.atan2(c),
+            pitch_deg: p,
+            step_height_m: h,
+            step_depth_m: d,
+            step_count: reports.iter().map(|r| r.step_count).max().unwrap_or(0),
+            bottom_m: point(&|r| r.bottom_m),
+            top_m: point(&|r| r.top_m),
+            std_error: ReportStdErrors { step_height_m: h_se, step_depth_m: d_se, width_m: w_se, pitch_deg: p_se },
+            converged: reports.iter().any(|r| r.converged),
+            bottom_floor: None,
+            top_floor: None,
+            traversable: BTreeMap::new(),
+        };
+        let robots = members
+            .iter()
+            .map(|c| Contributor {
+                robot_id: c.robot.clone(),
+                stairway: c.report.id,
+                observations: c.report.observations,
+                last_seen_s: c.last_seen_s,
+            })
+            .collect();
+        FleetStairway { model, robots }
+    }
+}
+
+/// Unix time now \[s\].
+pub fn unix_now_s() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
+struct FleetShared {
+    map: std::sync::Mutex<FleetMap>,
+    dirty: std::sync::Condvar,
+    pending: std::sync::atomic::AtomicBool,
+    stop: std::sync::atomic::AtomicBool,
+}
+
+impl FleetShared {
+    fn map(&self) -> std::sync::MutexGuard<'_, FleetMap> {
+        self.map.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Takes one robot's message on `key`.
+    fn take(&self, key: &str, payload: &[u8]) {
+        use std::sync::atomic::Ordering;
+        let Some(robot) = super::keys::robot_of(key).filter(|r| *r != super::keys::FLEET) else {
+            return;
+        };
+        let mut map = self.map();
+        let parsed = parse_stairways(robot, payload, map.config());
+        match parsed {
+            Ok(list) => map.update(robot, list, unix_now_s()),
+            Err(why) => {
+                tracing::warn!("{key}: refused: {why}");
+                map.refuse(&why);
+            }
+        }
+        drop(map);
+        self.pending.store(true, Ordering::SeqCst);
+        self.dirty.notify_all();
+    }
+}
+
+/// The fleet merger on Zenoh: subscribes to `stairway/*/stairways`,
+/// publishes the fused map on `stairway/fleet/stairways` (after every
+/// change, coalesced) and answers `stairway/fleet/state`.
+pub struct FleetService {
+    shared: std::sync::Arc<FleetShared>,
+    worker: Option<std::thread::JoinHandle<()>>,
+    subscriber: Option<zenoh::pubsub::Subscriber<()>>,
+    queryable: Option<zenoh::query::Queryable<()>>,
+    session: zenoh::Session,
+}
+
+impl FleetService {
+    /// Starts the merger on `session`; first asks every node for its state
+    /// (`stairway/*/state`), so a merger started late has the fleet at once.
+    pub fn start(session: zenoh::Session, config: FleetConfig) -> anyhow::Result<Self> {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        use std::sync::{Arc, Condvar, Mutex};
+        use zenoh::Wait;
+        let z = |e: zenoh::Error| anyhow::anyhow!("{e}");
+        let shared = Arc::new(FleetShared {
+            map: Mutex::new(FleetMap::new(config)),
+            dirty: Condvar::new(),
+            pending: AtomicBool::new(false),
+            stop: AtomicBool::new(false),
+        });
+        let s = shared.clone();
+        let subscriber = session
+            .declare_subscriber(format!("{}/*/stairways", super::keys::ROOT))
+            .callback(move |sample: zenoh::sample::Sample| {
+                s.take(sample.key_expr().as_str(), &sample.payload().to_bytes());
+            })
+            .wait()
+            .map_err(z)?;
+        let s = shared.clone();
+        let key = super::keys::robot_key(super::keys::FLEET, "state");
+        let reply_key = key.clone();
+        let queryable = session
+            .declare_queryable(&key)
+            .callback(move |query| {
+                let state = s.map().state();
+                match serde_json::to_vec(&state) {
+                    Ok(bytes) => {
+                        if let Err(e) = query.reply(&reply_key, bytes).wait() {
+                            tracing::warn!("{reply_key}: {e}");
+                        }
+                    }
+                    Err(e) => tracing::warn!("{reply_key}: {e}"),
+                }
+            })
+            .wait()
+            .map_err(z)?;
+        // The nodes already running.
+        let replies = session
+            .get(format!("{}/*/state", super::keys::ROOT))
+            .timeout(std::time::Duration::from_millis(500))
+            .wait()
+            .map_err(z)?;
+        while let Ok(reply) = replies.recv() {
+            let Ok(sample) = reply.result() else {
+                continue;
+            };
+            let key = sample.key_expr().as_str().to_owned();
+            if super::keys::robot_of(&key) == Some(super::keys::FLEET) {
+                continue;
+            }
+            match serde_json::from_slice::<serde_json::Value>(&sample.payload().to_bytes()) {
+                Ok(v) => {
+                    let stairways = serde_json::to_vec(&v["stairways"]).unwrap_or_default();
+                    shared.take(&key, &stairways);
+                }
+                Err(e) => tracing::warn!("{key}: not a node state: {e}"),
+            }
+        }
+        let publisher =
+            session.declare_publisher(super::keys::robot_key(super::keys::FLEET, "stairways")).wait().map_err(z)?;
+        let s = shared.clone();
+        let worker = std::thread::Builder::new().name("stairway-fleet".into()).spawn(move || {
+            let publish = |s: &FleetShared| {
+                let list = s.map().stairways();
+                if let Ok(bytes) = serde_json::to_vec(&list) {
+                    let put = publisher.put(bytes).encoding(zenoh::bytes::Encoding::APPLICATION_JSON);
+                    if let Err(e) = put.wait() {
+                        tracing::warn!("{}: {e}", publisher.key_expr());
+                    }
+                }
+            };
+            publish(&s);
+            let mut last = std::time::Instant::now();
+            while !s.stop.load(Ordering::SeqCst) {
+                {
+                    let guard = s.map();
+                    let _unused = s.dirty.wait_timeout(guard, std::time::Duration::from_millis(200));
+                }
+                // Changes go out at once, and the whole map once a second for late subscribers.
+                if s.pending.swap(false, Ordering::SeqCst) || last.elapsed() >= std::time::Duration::from_secs(1) {
+                    publish(&s);
+                    last = std::time::Instant::now();
+                }
+            }
+            publish(&s);
+        })?;
+        Ok(Self { shared, worker: Some(worker), subscriber: Some(subscriber), queryable: Some(queryable), session })
+    }
+
+    /// The fleet's state now.
+    pub fn state(&self) -> FleetState {
+        self.shared.map().state()
+    }
+
+    /// Stops publishing, undeclares, closes the session.
+    pub fn shutdown(mut self) -> anyhow::Result<FleetState> {
+        use zenoh::Wait;
+        self.stop_worker();
+        if let Some(s) = self.subscriber.take() {
+            s.undeclare().wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        if let Some(q) = self.queryable.take() {
+            q.undeclare().wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        let state = self.state();
+        self.session.close().wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(state)
+    }
+
+    fn stop_worker(&mut self) {
+        self.shared.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        self.shared.dirty.notify_all();
+        if let Some(w) = self.worker.take() {
+            let _joined = w.join();
+        }
+    }
+}
+
+impl Drop for FleetService {
+    fn drop(&mut self) {
+        self.stop_worker();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(id: usize, x: f64, h: f64, se: f64, obs: usize) -> StairwayReport {
+        StairwayReport {
+            id,
+            observations: obs,
+            centroid_m: [x, 1.0, 1.0],
+            size_m: Size { height: 2.0, width: 1.2, depth: 3.0 },
+            yaw_rad: 0.0,
+            pitch_deg: 32.0,
+            step_height_m: h,
+            step_depth_m: 0.28,
+            step_count: 10,
+            bottom_m: [x - 1.5, 1.0, 0.0],
+            top_m: [x + 1.5, 1.0, 2.0],
+            std_error: ReportStdErrors { step_height_m: se, step_depth_m: 0.01, width_m: 0.05, pitch_deg: 1.0 },
+            converged: true,
+            bottom_floor: Some(0),
+            top_floor: None,
+            traversable: BTreeMap::new(),
+        }
+    }
+
+    #[test]
+    fn one_stairway_seen_by_two_robots_is_one_fused_by_inverse_variance() {
+        let mut map = FleetMap::new(FleetConfig::default());
+        map.update("a", vec![report(0, 5.0, 0.170, 0.001, 50)], 1.0);
+        map.update("b", vec![report(3, 5.3, 0.180, 0.002, 20), report(4, 20.0, 0.2, 0.01, 10)], 2.0);
+        let s = map.stairways();
+        assert_eq!(s.len(), 2);
+        let first = &s[0];
+        // Weights 1/0.001^2 and 1/0.002^2: 4 to 1.
+        assert!((first.model.step_height_m - (4.0 * 0.170 + 0.180) / 5.0).abs() < 1e-9);
+        assert!((first.model.std_error.step_height_m - (1.0f64 / (1e6 + 2.5e5)).sqrt()).abs() < 1e-9);
+        assert_eq!(first.robots.len(), 2);
+        assert_eq!(first.model.observations, 70);
+        // Ids stay put as robots update.
+        let ids: Vec<usize> = s.iter().map(|x| x.model.id).collect();
+        map.update("a", vec![report(0, 5.1, 0.171, 0.001, 60)], 3.0);
+        assert_eq!(map.stairways().iter().map(|x| x.model.id).collect::<Vec<_>>(), ids);
+    }
+
+    #[test]
+    fn a_robot_that_restarts_loses_nothing_and_one_that_merges_loses_the_duplicate() {
+        let mut map = FleetMap::new(FleetConfig::default());
+        map.update("a", vec![report(0, 5.0, 0.17, 0.001, 50), report(1, 20.0, 0.2, 0.01, 10)], 1.0);
+        // Restarted: it reports only a new stairway under an old id.
+        map.update("a", vec![report(0, 40.0, 0.18, 0.01, 5)], 2.0);
+        assert_eq!(map.stairways().len(), 3);
+        // It merged two models of one stairway into one: the one absent goes.
+        map.update("a", vec![report(0, 40.0, 0.18, 0.01, 5), report(5, 40.5, 0.18, 0.01, 9)], 3.0);
+        map.update("a", vec![report(5, 40.2, 0.18, 0.01, 14)], 4.0);
+        let s = map.stairways();
+        assert_eq!(s.len(), 3, "{s:?}");
+        assert_eq!(s.iter().map(|x| x.robots.len()).sum::<usize>(), 3);
+    }
+
+    #[test]
+    fn oversized_and_malformed_lists_are_refused_unread() {
+        let config = FleetConfig { max_payload_bytes: 100, ..FleetConfig::default() };
+        assert!(matches!(parse_stairways("a", &[b' '; 101], &config), Err(Refusal::TooLarge { .. })));
+        assert!(matches!(parse_stairways("a", b"[{\"id\": 1}]", &config), Err(Refusal::Malformed { .. })));
+        let mut bad = report(0, 1.0, 0.17, 0.01, 5);
+        bad.centroid_m[0] = 1e9;
+        let bytes = serde_json::to_vec(&vec![bad]).unwrap();
+        let config = FleetConfig::default();
+        assert!(matches!(parse_stairways("a", &bytes, &config), Err(Refusal::Malformed { .. })));
+        let good = serde_json::to_vec(&vec![report(0, 1.0, 0.17, f64::NAN, 5)]).unwrap();
+        let parsed = parse_stairways("a", &good, &config).unwrap();
+        assert!(parsed[0].std_error.step_height_m.is_nan());
+    }
+}

@@ -1,0 +1,21 @@
+//! Stairway live on Zenoh.
+//!
+//! - [`node`]: the plugin as a node. It subscribes to a robot's depth
+//!   images, camera info and TF as ROS 2 CDR on the keys that
+//!   `zenoh-bridge-ros2dds` uses, runs the mapper, and publishes what it
+//!   finds under `stairway/<robot-id>/` (JSON), plus ROS 2 occupancy grids
+//!   and markers on bridge-style keys.
+//! - [`fleet`]: merges the stairways of several robots into one fleet map.
+//! - [`player`]: plays a recording into Zenoh, each topic on its own key.
+//!
+//! All robots of a fleet are assumed to share one map frame (the `map`
+//! of a multi-robot SLAM, or one prior map every robot localises in):
+//! stairways are merged by where they are, with no frame alignment.
+
+pub mod fleet;
+pub mod keys;
+pub mod node;
+pub mod player;
+pub mod ros_out;
+pub mod schema;
+pub mod session;

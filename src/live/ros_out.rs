@@ -1,0 +1,142 @@
+//! What ROS tools already show and Nav2 already consumes, made from the
+//! findings: `nav_msgs/msg/OccupancyGrid` per floor (occupancy, and the
+//! robot's costmap in nav2's published values) and a
+//! `visualization_msgs/msg/MarkerArray` of the stairways.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use stairway_costmap::{Costmap, INSCRIBED, LETHAL, NO_INFORMATION};
+use stairway_plugin::{Occupancy, OccupancyGrid};
+
+use crate::pipeline::Findings;
+use crate::ros::msgs::{
+    ColorRgba, Duration, Header, MapMetaData, Marker, MarkerArray, OccupancyGridMsg, Pose, Quaternion, Time,
+    Vector3 as V3,
+};
+
+fn info(grid: &OccupancyGrid, stamp: Time) -> MapMetaData {
+    let g = grid.geometry;
+    MapMetaData {
+        map_load_time: stamp,
+        resolution: g.resolution_m as f32,
+        width: g.cols as u32,
+        height: g.rows as u32,
+        origin: Pose {
+            position: V3 { x: g.origin_m[0], y: g.origin_m[1], z: grid.elevation_m },
+            orientation: Quaternion { w: 1.0, ..Quaternion::default() },
+        },
+    }
+}
+
+/// A floor's occupancy: 100 occupied, 0 free, -1 unknown; stairs are 100
+/// (a driving robot must not enter a flight; the planner crosses it as a portal).
+pub fn map_msg(grid: &OccupancyGrid, frame_id: &str, stamp: Time) -> OccupancyGridMsg {
+    let data = grid
+        .cells
+        .iter()
+        .map(|c| match c {
+            Occupancy::Free => 0,
+            Occupancy::Occupied | Occupancy::Stairs => 100,
+            Occupancy::Unknown => -1,
+        })
+        .collect();
+    OccupancyGridMsg { header: Header { stamp, frame_id: frame_id.into() }, info: info(grid, stamp), data }
+}
+
+/// A nav2 cost (0-255) as nav2's costmap publisher writes it into an
+/// `OccupancyGrid`: 0 free, 1-98 inflated, 99 inscribed, 100 lethal, -1 unknown.
+pub fn nav2_occupancy_value(cost: u8) -> i8 {
+    match cost {
+        NO_INFORMATION => -1,
+        LETHAL => 100,
+        INSCRIBED => 99,
+        0 => 0,
+        c => (1 + (97 * (u32::from(c) - 1)) / 251) as i8,
+    }
+}
+
+/// A floor's costmap for one robot, in nav2's published values.
+pub fn costmap_msg(grid: &OccupancyGrid, costmap: &Costmap, frame_id: &str, stamp: Time) -> OccupancyGridMsg {
+    let data = costmap.costs.iter().map(|&c| nav2_occupancy_value(c)).collect();
+    OccupancyGridMsg { header: Header { stamp, frame_id: frame_id.into() }, info: info(grid, stamp), data }
+}
+
+fn colour(ok: bool, a: f32) -> ColorRgba {
+    if ok {
+        ColorRgba { r: 0.15, g: 0.7, b: 0.25, a }
+    } else {
+        ColorRgba { r: 0.85, g: 0.15, b: 0.15, a }
+    }
+}
+
+fn pose(p: [f64; 3], q: UnitQuaternion<f64>) -> Pose {
+    Pose { position: V3 { x: p[0], y: p[1], z: p[2] }, orientation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w } }
+}
+
+/// Per stairway, in namespace `stairway`: its box, its plane (a thin box
+/// along the slope), its step edges and a label, coloured by `robot`'s
+/// verdict; first a delete-all, so stairways merged away disappear.
+pub fn markers(findings: &Findings, robot: &str, stamp: Time) -> MarkerArray {
+    let header = Header { stamp, frame_id: findings.frame_id.into() };
+    let base = Marker { header: header.clone(), ns: "stairway".into(), ..Marker::default() };
+    let mut markers = vec![Marker { action: Marker::DELETE_ALL, ..base.clone() }];
+    for m in findings.mapper.stairways() {
+        let verdict = findings.verdict(robot, m.id);
+        let ok = verdict.is_some_and(|v| v.ok);
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), m.yaw_rad);
+        let slope = yaw * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -m.pitch_deg.to_radians());
+        let [h, w, d] = m.size_m;
+        let id = (m.id as i32).saturating_mul(4);
+        let cube = |id: i32, p: Pose, scale: V3, color: ColorRgba| Marker {
+            id,
+            kind: Marker::CUBE,
+            pose: p,
+            scale,
+            color,
+            ..base.clone()
+        };
+        markers.push(cube(id, pose(m.centroid_m, yaw), V3 { x: d, y: w, z: h }, colour(ok, 0.15)));
+        markers.push(cube(id + 1, pose(m.centroid_m, slope), V3 { x: h.hypot(d), y: w, z: 0.01 }, colour(ok, 0.45)));
+        markers.push(Marker {
+            id: id + 2,
+            kind: Marker::LINE_LIST,
+            pose: pose([0.0; 3], UnitQuaternion::identity()),
+            scale: V3 { x: 0.03, ..V3::default() },
+            color: colour(ok, 1.0),
+            points: m.edges_m.iter().flat_map(|e| e.map(|p| V3 { x: p[0], y: p[1], z: p[2] })).collect(),
+            ..base.clone()
+        });
+        let why = verdict.map_or_else(
+            || "rests on no mapped floor".to_owned(),
+            |v| if v.ok { "ok".into() } else { v.reasons.join("; ") },
+        );
+        markers.push(Marker {
+            id: id + 3,
+            kind: Marker::TEXT_VIEW_FACING,
+            pose: pose([m.top_m[0], m.top_m[1], m.top_m[2] + 0.5], UnitQuaternion::identity()),
+            scale: V3 { z: 0.2, ..V3::default() },
+            color: colour(ok, 1.0),
+            text: format!(
+                "stairway {}: h {:.3} m, d {:.3} m, W {:.2} m, P {:.1} deg\n{robot}: {why}",
+                m.id, m.step_height_m, m.step_depth_m, w, m.pitch_deg
+            ),
+            lifetime: Duration::default(),
+            ..base.clone()
+        });
+    }
+    MarkerArray { markers }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nav2_values_map_as_nav2_publishes_them() {
+        assert_eq!(nav2_occupancy_value(0), 0);
+        assert_eq!(nav2_occupancy_value(1), 1);
+        assert_eq!(nav2_occupancy_value(252), 98);
+        assert_eq!(nav2_occupancy_value(INSCRIBED), 99);
+        assert_eq!(nav2_occupancy_value(LETHAL), 100);
+        assert_eq!(nav2_occupancy_value(NO_INFORMATION), -1);
+    }
+}
