@@ -8,7 +8,8 @@
 //!    120 Hz and as fast as the transport takes them, with the frames
 //!    processed and dropped as stale at each;
 //! 3. stairway updates per second the fleet merger takes with ten robots
-//!    publishing their stairway arrays as fast as they can.
+//!    publishing their stairway arrays (two stairways each), each robot at
+//!    10 to 1000 updates per second, with the share merged.
 //!
 //! Run: `cargo run --release --example live_bench`
 
@@ -58,7 +59,7 @@ fn run_node(endpoint: &str, messages: &[(String, u64, Vec<u8>)], hz: f64, id: &s
             let Some(a) = sample.attachment() else { return };
             let bytes = a.to_bytes();
             let Ok(stamp) = <[u8; 8]>::try_from(bytes.as_ref()) else { return };
-            let ns = (f64::from_le_bytes(stamp) * 1e9).round() as u64;
+            let ns = u64::from_le_bytes(stamp);
             let at = s.lock().ok().and_then(|m| m.get(&ns).copied());
             if let (Some(at), Ok(mut l)) = (at, l.lock()) {
                 l.push(at.elapsed().as_secs_f64() * 1e3);
@@ -167,7 +168,7 @@ fn main() -> anyhow::Result<()> {
         );
     }
 
-    println!("\n3. The fleet merger with ten robots publishing their stairway arrays as fast as they can...");
+    println!("\n3. The fleet merger with ten robots publishing their stairway arrays at rising rates...");
     let fleet = FleetService::start(open("client", &[], std::slice::from_ref(&endpoint))?, FleetConfig::default())?;
     let robots: Vec<(Session, zenoh::pubsub::Publisher<'static>, Vec<u8>)> = (0..10)
         .map(|i| -> anyhow::Result<_> {
@@ -186,30 +187,52 @@ fn main() -> anyhow::Result<()> {
         })
         .collect::<anyhow::Result<_>>()?;
     for (_, p, _) in &robots {
-        wait_for_match(p, Duration::from_secs(10));
-    }
-    let before = fleet.state().updates;
-    let started = Instant::now();
-    let run_for = Duration::from_secs(5);
-    std::thread::scope(|scope| {
-        for (_, p, bytes) in &robots {
-            scope.spawn(move || {
-                while started.elapsed() < run_for {
-                    let _put = p.put(bytes.clone()).wait();
-                }
-            });
+        if !wait_for_match(p, Duration::from_secs(10)) {
+            anyhow::bail!("{}: the fleet's subscriber never matched", p.key_expr());
         }
-    });
-    std::thread::sleep(Duration::from_millis(500));
-    let state = fleet.state();
-    let merged = state.updates - before;
-    println!(
-        "{merged} updates merged in {:.1} s: {:.0} updates/s; the fleet map holds {} stairways from {} robots",
-        started.elapsed().as_secs_f64() - 0.5,
-        merged as f64 / run_for.as_secs_f64(),
-        state.stairways.len(),
-        state.robots.len()
-    );
+    }
+    println!("{:>14} {:>14} {:>14} {:>10} {:>13}", "per robot Hz", "offered/s", "merged/s", "merged %", "robots heard");
+    for hz in [10.0, 30.0, 100.0, 300.0, 1000.0] {
+        let before = fleet.state().updates;
+        let run_for = Duration::from_secs(3);
+        let started = Instant::now();
+        let sent: u64 = std::thread::scope(|scope| {
+            let threads: Vec<_> = robots
+                .iter()
+                .map(|(_, p, bytes)| {
+                    scope.spawn(move || {
+                        let mut n = 0u64;
+                        while started.elapsed() < run_for {
+                            let due = started + Duration::from_secs_f64(n as f64 / hz);
+                            if let Some(w) = due.checked_duration_since(Instant::now()) {
+                                std::thread::sleep(w);
+                            }
+                            if p.put(bytes.clone()).wait().is_ok() {
+                                n += 1;
+                            }
+                        }
+                        n
+                    })
+                })
+                .collect();
+            threads.into_iter().map(|t| t.join().unwrap_or(0)).sum()
+        });
+        // Until the merger has taken what was sent (or a second more).
+        let settle = Instant::now();
+        while fleet.state().updates - before < sent && settle.elapsed() < Duration::from_secs(1) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let state = fleet.state();
+        let merged = state.updates - before;
+        let secs = run_for.as_secs_f64();
+        println!(
+            "{hz:>14.0} {:>14.0} {:>14.0} {:>10.1} {:>13}",
+            sent as f64 / secs,
+            merged as f64 / secs,
+            100.0 * merged as f64 / sent.max(1) as f64,
+            state.robots.len()
+        );
+    }
     fleet.shutdown()?;
     for (s, p, _) in robots {
         drop(p);

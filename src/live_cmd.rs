@@ -40,6 +40,7 @@ impl ZenohFlags {
             listen: self.listen.clone(),
             no_multicast: self.no_multicast,
             mode: self.mode.clone(),
+            overrides: Vec::new(),
         }
     }
 }
@@ -76,6 +77,13 @@ pub struct NodeArgs {
     /// Mapper config (TOML), as `stairway run --config`.
     #[arg(long)]
     mapper_config: Option<PathBuf>,
+    /// Keep the node's state in this file: restored at start, replaced
+    /// atomically every `--snapshot-period` seconds and at shutdown.
+    #[arg(long)]
+    snapshot: Option<PathBuf>,
+    /// Seconds between snapshots.
+    #[arg(long, default_value_t = 2.0)]
+    snapshot_period: f64,
     /// Stop after this many seconds (default: run until Ctrl-C or SIGTERM).
     #[arg(long)]
     duration: Option<f64>,
@@ -132,11 +140,20 @@ pub fn node(args: &NodeArgs) -> Result<()> {
         tf_static: args.tf_static_topic.clone(),
     };
     options.frame = args.frame.clone();
+    options.snapshot = args.snapshot.clone();
+    if !(args.snapshot_period.is_finite() && args.snapshot_period > 0.0) {
+        return Err(anyhow!("--snapshot-period {}: give a number of seconds above 0", args.snapshot_period));
+    }
+    options.snapshot_period = Duration::from_secs_f64(args.snapshot_period);
     options.mapper = crate::run_cmd::mapper_config(args.mapper_config.as_deref())?;
     let stop = stop_signal(args.duration)?;
     let session = args.zenoh.args().open()?;
     let node = Node::start(session, options)?;
+    let restored = node.restored();
     eprintln!("stairway node {id}: listening; publishing under stairway/{id}/ (Ctrl-C stops)");
+    if let Some(path) = &args.snapshot {
+        eprintln!("state kept in {} ({restored} stairways restored)", path.display());
+    }
     let mut last = Instant::now();
     loop {
         match stop.recv_timeout(Duration::from_millis(200)) {

@@ -340,21 +340,17 @@ pub struct Size {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ReportStdErrors {
     /// Step height \[m\].
-    #[serde(deserialize_with = "nan_if_null")]
+    #[serde(deserialize_with = "stairway_plugin::nan_if_null")]
     pub step_height_m: f64,
     /// Step depth \[m\].
-    #[serde(deserialize_with = "nan_if_null")]
+    #[serde(deserialize_with = "stairway_plugin::nan_if_null")]
     pub step_depth_m: f64,
     /// Width \[m\].
-    #[serde(deserialize_with = "nan_if_null")]
+    #[serde(deserialize_with = "stairway_plugin::nan_if_null")]
     pub width_m: f64,
     /// Pitch \[deg\].
-    #[serde(deserialize_with = "nan_if_null")]
+    #[serde(deserialize_with = "stairway_plugin::nan_if_null")]
     pub pitch_deg: f64,
-}
-
-fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// One robot's verdict in the report.

@@ -99,7 +99,10 @@ fn query<T: serde::de::DeserializeOwned>(session: &Session, key: &str) -> Option
     let replies = session.get(key).timeout(Duration::from_secs(2)).wait().ok()?;
     let reply = replies.recv().ok()?;
     let sample = reply.result().ok()?;
-    serde_json::from_slice(&sample.payload().to_bytes()).ok()
+    match serde_json::from_slice(&sample.payload().to_bytes()) {
+        Ok(v) => Some(v),
+        Err(e) => panic!("{key}: the reply does not parse: {e}"),
+    }
 }
 
 fn truth(name: &str) -> &'static stairway::building::Stair {
@@ -323,4 +326,214 @@ fn the_shipped_zenoh_configs_are_valid() {
     std::fs::write(&broken, "{ mode: \"peer\", no_such_key: 1 }").expect("write");
     let e = ZenohArgs { config: Some(broken.clone()), ..ZenohArgs::default() }.config().expect_err("refused");
     assert!(e.to_string().contains(&broken.display().to_string()), "{e}");
+}
+
+fn stairway_list(ids_and_x: &[(usize, f64)]) -> Vec<u8> {
+    let list: Vec<serde_json::Value> = ids_and_x
+        .iter()
+        .map(|&(id, x)| {
+            serde_json::json!({
+                "id": id, "observations": 50, "centroid_m": [x, 1.0, 1.0],
+                "size_m": { "height": 2.0, "width": 1.2, "depth": 3.0 },
+                "yaw_rad": 0.0, "pitch_deg": 32.0, "step_height_m": 0.175, "step_depth_m": 0.28, "step_count": 10,
+                "bottom_m": [x - 1.5, 1.0, 0.0], "top_m": [x + 1.5, 1.0, 2.0],
+                "std_error": { "step_height_m": 0.001, "step_depth_m": 0.002, "width_m": 0.02, "pitch_deg": 0.3 },
+                "converged": true
+            })
+        })
+        .collect();
+    serde_json::to_vec(&list).expect("json")
+}
+
+#[test]
+fn only_signed_in_robots_write_and_only_their_own_keys() {
+    let port = free_port();
+    let router = ZenohArgs {
+        config: Some("maps/zenoh/secure-router.json5".into()),
+        listen: vec![endpoint(port)],
+        ..ZenohArgs::default()
+    }
+    .open()
+    .expect("secure router");
+    let sign_in = |user: &str, password: &str| {
+        ZenohArgs::loopback(&[], &[endpoint(port)]).with_mode("client").with_credentials(user, password).open()
+    };
+    let signed = |user: &str| sign_in(user, &format!("change-me-{user}")).expect("signed in");
+    let fleet = FleetService::start(signed("fleet"), FleetConfig::default()).expect("fleet");
+
+    // A viewer sees every put that the router lets through, in the order r1 sent them.
+    let viewer = signed("viewer");
+    let seen = viewer.declare_subscriber("stairway/**").wait().expect("subscriber");
+    let r1 = signed("r1");
+    let put = |key: &str, bytes: Vec<u8>| {
+        let p = r1.declare_publisher(key.to_owned()).wait().expect("publisher");
+        assert!(wait_for_match(&p, Duration::from_secs(10)), "{key}: no subscriber matched");
+        p.put(bytes).wait().expect("put");
+    };
+    put("stairway/r1/stairways", stairway_list(&[(0, 5.0)]));
+    // r1 forges r2's stairways and the fleet's map: the router's access control drops both.
+    put("stairway/r2/stairways", stairway_list(&[(7, 40.0)]));
+    put("stairway/fleet/stairways", stairway_list(&[(999, 60.0)]));
+    // Then its own, which must arrive after them if they had got through.
+    put("stairway/r1/stairways", stairway_list(&[(0, 5.0), (1, 30.0)]));
+    let mut forged = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut barrier = false;
+    while let Ok(Some(sample)) = seen.recv_deadline(deadline) {
+        let key = sample.key_expr().as_str().to_owned();
+        let text = String::from_utf8_lossy(&sample.payload().to_bytes()).into_owned();
+        if key == "stairway/r2/stairways" || (key == "stairway/fleet/stairways" && text.contains("\"id\":999")) {
+            forged.push(key.clone());
+        }
+        if key == "stairway/r1/stairways" && text.contains("30.0") {
+            barrier = true;
+            break;
+        }
+    }
+    assert!(barrier, "r1's own update never arrived");
+    assert!(forged.is_empty(), "forged puts got through: {forged:?}");
+    let state = within(Duration::from_secs(10), || {
+        let s = fleet.state();
+        (s.stairways.len() == 2).then_some(s)
+    })
+    .expect("the fleet took r1's update");
+    assert_eq!(state.robots.keys().collect::<Vec<_>>(), ["r1"]);
+    assert!(state.stairways.iter().all(|s| s.robots.iter().all(|c| c.robot_id == "r1")));
+
+    // No credentials, or a wrong password: no session at all.
+    assert!(ZenohArgs::loopback(&[], &[endpoint(port)]).with_mode("client").open().is_err());
+    assert!(sign_in("r2", "guess").is_err());
+    // r2, signed in, still writes its own.
+    let r2 = signed("r2");
+    let p = r2.declare_publisher("stairway/r2/stairways").wait().expect("publisher");
+    assert!(wait_for_match(&p, Duration::from_secs(10)));
+    p.put(stairway_list(&[(0, 45.0)])).wait().expect("put");
+    within(Duration::from_secs(10), || fleet.state().robots.contains_key("r2").then_some(()))
+        .expect("r2's update never merged");
+    assert_eq!(fleet.state().stairways.len(), 3);
+    drop(p);
+    fleet.shutdown().expect("shutdown");
+    for s in [viewer, r1, r2, router] {
+        s.close().wait().expect("close");
+    }
+}
+
+/// A peer session connected to `port`, retried while the node there starts.
+fn connect_when_up(port: u16) -> Session {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let mut args = ZenohArgs::loopback(&[], &[endpoint(port)]).with_mode("client");
+        args.overrides.push(("connect/timeout_ms".into(), "2000".into()));
+        match args.open() {
+            Ok(s) => return s,
+            Err(e) if Instant::now() > deadline => panic!("the node never came up: {e:#}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(200)),
+        }
+    }
+}
+
+fn spawn_node(port: u16, snapshot: &Path) -> std::process::Child {
+    std::process::Command::new(env!("CARGO_BIN_EXE_stairway"))
+        .args(["node", "--robot", "maps/robots/spot.toml", "--robot-id", "k1", "--no-multicast", "--mode", "peer"])
+        .args(["--listen", &endpoint(port), "--snapshot-period", "0.5", "--snapshot"])
+        .arg(snapshot)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("stairway node")
+}
+
+#[test]
+fn a_killed_node_restarts_from_its_last_whole_snapshot_and_sigterm_stops_it_cleanly() {
+    use stairway::live::snapshot;
+    let dir = std::env::temp_dir().join(format!("stairway-kill-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let snap = dir.join("k1.snapshot");
+    let port = free_port();
+    let bag = recording("lobby-approach");
+    let mut node = spawn_node(port, &snap);
+    let session = connect_when_up(port);
+    // Every stairway array the node publishes, with when it arrived.
+    let published = session.declare_subscriber("stairway/k1/stairways").wait().expect("subscriber");
+    let player = {
+        let session = session.clone();
+        std::thread::spawn(move || play(&session, &bag, &PlayOptions::default()).map(|r| r.images))
+    };
+    // Read the snapshot over and over while the node writes it: it is always whole.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let reader = {
+        let (snap, stop) = (snap.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let mut reads = 0;
+            while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+                if snap.exists() {
+                    if let Err(e) = snapshot::read(&snap) {
+                        panic!("a half-written snapshot: {e}");
+                    }
+                    reads += 1;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            reads
+        })
+    };
+    // Kill it mid-run, once a snapshot holds a stairway seen a while.
+    let stored = within(Duration::from_secs(60), || {
+        let s = snapshot::read(&snap).ok()?;
+        s.stairways.iter().any(|m| m.observations >= 20).then_some(s)
+    })
+    .expect("no snapshot with a stairway");
+    node.kill().expect("SIGKILL");
+    let _ = node.wait();
+    let killed_at = stairway::live::fleet::unix_now_s();
+    assert!(!player.is_finished(), "the recording ended before the kill: kill earlier");
+    stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    let reads = reader.join().expect("every snapshot read was whole");
+    assert!(reads > 10, "only {reads} reads");
+    let last = snapshot::read(&snap).expect("the last snapshot is whole");
+    assert!(last.saved_s >= stored.saved_s && last.saved_s <= killed_at);
+    // Every stairway published before the last snapshot was written.
+    let mut before = std::collections::BTreeSet::new();
+    while let Ok(Some(sample)) = published.try_recv() {
+        let list: Vec<stairway::live::schema::StairwayReport> =
+            serde_json::from_slice(&sample.payload().to_bytes()).expect("stairways");
+        let t = sample.timestamp().map(|t| t.get_time().to_system_time());
+        let at = t.and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map(|d| d.as_secs_f64());
+        if at.is_some_and(|at| at < last.saved_s) || at.is_none() {
+            before.extend(list.iter().map(|s| s.id));
+        }
+    }
+    let _ = player.join();
+    session.close().wait().expect("close");
+
+    // Restarted, it has them all back, with their aggregates.
+    let mut node = spawn_node(port, &snap);
+    let session = connect_when_up(port);
+    let Some(state) = within(Duration::from_secs(20), || query::<NodeState>(&session, "stairway/k1/state")) else {
+        let _ = node.kill();
+        let out = node.wait_with_output().expect("output");
+        panic!("no state from the restarted node:\n{}", String::from_utf8_lossy(&out.stderr));
+    };
+    let ids: std::collections::BTreeSet<usize> = state.stairways.iter().map(|s| s.id).collect();
+    let stored_ids: std::collections::BTreeSet<usize> = last.stairways.iter().map(|s| s.id).collect();
+    assert!(stored_ids.is_subset(&ids), "restored {ids:?}, the snapshot held {stored_ids:?}");
+    assert!(before.iter().all(|id| ids.contains(id)) || before.is_empty(), "published {before:?}, restored {ids:?}");
+    for s in &last.stairways {
+        let r = state.stairways.iter().find(|r| r.id == s.id).expect("restored");
+        assert!(r.observations >= s.observations);
+        assert!((r.step_height_m - s.step_height_m).abs() < 0.01, "{} against {}", r.step_height_m, s.step_height_m);
+    }
+    session.close().wait().expect("close");
+
+    // SIGTERM: a clean stop, a final snapshot, exit code 0.
+    let status = std::process::Command::new("kill").args(["-TERM", &node.id().to_string()]).status().expect("kill");
+    assert!(status.success());
+    let out = node.wait_with_output().expect("wait");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "exit {:?}\n{stdout}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("stopped"), "{stdout}");
+    let after = snapshot::read(&snap).expect("the final snapshot is whole");
+    assert!(after.saved_s >= last.saved_s);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -26,9 +26,17 @@ pub mod map;
 pub mod mapper;
 pub mod model;
 
+/// Serde helper: a float that JSON wrote as `null` (JSON has no NaN, and
+/// serde_json writes NaN and infinities as `null`) reads back as NaN, so
+/// what Stairway writes it can read. Use with
+/// `#[serde(deserialize_with = "stairway_plugin::nan_if_null")]`.
+pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
 pub use map::{
     CellIndex, ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
 };
-pub use mapper::{FrameOutcome, MapperConfig, MapperError, StairwayMapper};
-pub use model::{ModelConfig, StairwayModel, StairwayTracker, StdErrors};
+pub use mapper::{FrameOutcome, MapperConfig, MapperError, MapperSnapshot, StairwayMapper};
+pub use model::{ModelConfig, StairwayModel, StairwayTracker, StdErrors, TrackerState};
 pub use octomap_sys::{self as octomap, OccupancyTree};

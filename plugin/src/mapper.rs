@@ -22,7 +22,8 @@ use crate::map::octree::band;
 use crate::map::{
     ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
 };
-use crate::model::{ModelConfig, ModelConfigError, StairwayModel, StairwayTracker};
+use crate::model::{ModelConfig, ModelConfigError, StairwayModel, StairwayTracker, TrackerState};
+use octomap_sys::OccupancyTree;
 
 /// Everything the mapper is tuned by. Unknown keys are an error.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -90,6 +91,30 @@ pub enum MapperError {
     /// A schedule value out of range.
     #[error("schedule: {0}")]
     Schedule(String),
+    /// A stored state that cannot be restored.
+    #[error("snapshot: {0}")]
+    Restore(String),
+}
+
+/// What a mapper keeps across restarts: the stairways with their
+/// aggregates, the floors, the counts, and the octree as OctoMap's binary
+/// (`.bt`) bytes (occupied and free; log-odds restart from the clamps).
+/// The elevation grid is not kept: it refills in a few frames.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct MapperSnapshot {
+    /// Stairways and aggregates.
+    pub tracker: TrackerState,
+    /// Floor candidates: (sum of heights \[m\], frames).
+    pub levels: Vec<(f64, usize)>,
+    /// Frames fed.
+    pub frames: usize,
+    /// Frames with a detection.
+    pub detections: usize,
+    /// Frames the octree took.
+    pub octree_frames: usize,
+    /// The octree, `.bt` bytes (not in the JSON: stored beside it).
+    #[serde(skip)]
+    pub octree_bt: Vec<u8>,
 }
 
 /// What one frame gave.
@@ -242,6 +267,44 @@ impl StairwayMapper {
             }
             None => self.levels.push(Level { sum: z, frames: 1 }),
         }
+    }
+
+    /// Everything to keep across a restart.
+    pub fn snapshot(&self) -> Result<MapperSnapshot, MapperError> {
+        Ok(MapperSnapshot {
+            tracker: self.tracker.state(),
+            levels: self.levels.iter().map(|l| (l.sum, l.frames)).collect(),
+            frames: self.frames,
+            detections: self.detections,
+            octree_frames: self.octree_frames,
+            octree_bt: self.octree.tree().to_bt_bytes()?,
+        })
+    }
+
+    /// A mapper with `config` that carries on from `snapshot`.
+    pub fn restore(config: MapperConfig, snapshot: MapperSnapshot) -> Result<Self, MapperError> {
+        let mut mapper = Self::new(config)?;
+        mapper.tracker =
+            StairwayTracker::restore(mapper.config.model.clone(), snapshot.tracker).map_err(MapperError::Restore)?;
+        if snapshot.levels.iter().any(|(sum, n)| !sum.is_finite() || *n == 0) {
+            return Err(MapperError::Restore("a floor candidate is not finite or has no frames".into()));
+        }
+        mapper.levels = snapshot.levels.into_iter().map(|(sum, frames)| Level { sum, frames }).collect();
+        (mapper.frames, mapper.detections, mapper.octree_frames) =
+            (snapshot.frames, snapshot.detections, snapshot.octree_frames);
+        if !snapshot.octree_bt.is_empty() {
+            let mut tree = OccupancyTree::from_bt_bytes(&snapshot.octree_bt)?;
+            if (tree.resolution_m() - mapper.config.octree.resolution_m).abs() > 1e-9 {
+                return Err(MapperError::Restore(format!(
+                    "the stored octree is at {} m, the config says {} m",
+                    tree.resolution_m(),
+                    mapper.config.octree.resolution_m
+                )));
+            }
+            tree.set_sensor_model(&mapper.octree.tree().sensor_model())?;
+            mapper.octree = OctreeMap::from_tree(tree, mapper.config.octree.clone());
+        }
+        Ok(mapper)
     }
 
     /// Refits every stairway on all it has (call at the end of a run).

@@ -19,3 +19,4 @@ pub mod player;
 pub mod ros_out;
 pub mod schema;
 pub mod session;
+pub mod snapshot;

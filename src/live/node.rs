@@ -26,6 +26,7 @@ use super::fleet::FleetConfig;
 use super::keys::{robot_key, topic_key, valid_id, Topics, FLEET};
 use super::ros_out::{costmap_msg, map_msg, markers};
 use super::schema::{FleetStairway, Latency, NodeState, Source, StairwayReport, Status, VerdictEntry, Verdicts};
+use super::snapshot::{self, Stored};
 use crate::pipeline::{judge_all, Findings, FrameSkip, PoseGate};
 use crate::ros::bag::{camera_of, depth_of};
 use crate::ros::msgs::{self, types, CameraInfo, Image, TfMessage, Time};
@@ -56,6 +57,13 @@ pub struct NodeOptions {
     pub tf_cache_s: f64,
     /// Limits on the fleet's messages.
     pub fleet: FleetConfig,
+    /// Where the node keeps its state across restarts: restored at start,
+    /// replaced atomically every `snapshot_period` and at shutdown.
+    pub snapshot: Option<std::path::PathBuf>,
+    /// How often the snapshot is written (when something changed). Default 2 s.
+    pub snapshot_period: Duration,
+    /// Depth messages larger than this are refused unread \[bytes\]. Default 64 MiB.
+    pub max_image_bytes: usize,
 }
 
 impl NodeOptions {
@@ -73,6 +81,9 @@ impl NodeOptions {
             tf_wait: Duration::from_millis(200),
             tf_cache_s: 10.0,
             fleet: FleetConfig::default(),
+            snapshot: None,
+            snapshot_period: Duration::from_secs(2),
+            max_image_bytes: 64 << 20,
         }
     }
 }
@@ -130,6 +141,7 @@ pub struct Node {
     subscribers: Vec<Subscriber<()>>,
     queryable: Option<Queryable<()>>,
     robot_id: String,
+    restored: usize,
 }
 
 impl Node {
@@ -140,7 +152,22 @@ impl Node {
         if options.robot_id == FLEET {
             return Err(anyhow!("robot id {FLEET:?} is the fleet merger's"));
         }
-        let mapper = StairwayMapper::new(options.mapper.clone())?;
+        let mapper = match options.snapshot.as_deref().filter(|p| p.exists()) {
+            Some(path) => {
+                let stored = snapshot::read(path)?;
+                if stored.robot_id != options.robot_id {
+                    return Err(anyhow!(
+                        "{}: a snapshot of robot {:?}, not {:?}",
+                        path.display(),
+                        stored.robot_id,
+                        options.robot_id
+                    ));
+                }
+                StairwayMapper::restore(options.mapper.clone(), stored.mapper)
+                    .map_err(|e| anyhow!("{}: {e}", path.display()))?
+            }
+            None => StairwayMapper::new(options.mapper.clone())?,
+        };
         let shared = Arc::new(Shared {
             inbox: Mutex::new(Inbox::default()),
             wake: Condvar::new(),
@@ -216,11 +243,22 @@ impl Node {
         );
         // Depth last: a player that waits for this subscriber finds the others declared.
         let s = shared.clone();
+        let max_image = options.max_image_bytes;
         let key = topic_key(ns, &options.topics.depth);
         subscribers.push(
             session
                 .declare_subscriber(&key)
                 .callback(move |sample: Sample| {
+                    if sample.payload().len() > max_image {
+                        let detail = format!(
+                            "{}: {} bytes, over the limit of {max_image}",
+                            sample.key_expr(),
+                            sample.payload().len()
+                        );
+                        let mut inbox = s.inbox();
+                        inbox.frames_in += 1;
+                        return inbox.skip("too_large", detail);
+                    }
                     let payload = sample.payload().to_bytes().into_owned();
                     let mut inbox = s.inbox();
                     inbox.frames_in += 1;
@@ -247,17 +285,23 @@ impl Node {
             .wait()
             .map_err(z)?;
 
+        let restored = mapper.stairways().len();
         let worker = Worker::new(session.clone(), options.clone(), mapper, shared.clone())?;
         let robot_id = options.robot_id.clone();
         let worker =
             std::thread::Builder::new().name(format!("stairway-node-{robot_id}")).spawn(move || worker.run())?;
-        Ok(Self { shared, worker: Some(worker), session, subscribers, queryable: Some(queryable), robot_id })
+        Ok(Self { shared, worker: Some(worker), session, subscribers, queryable: Some(queryable), robot_id, restored })
     }
 
     /// The current state, as the queryable answers it.
     pub fn state(&self) -> Option<NodeState> {
         let bytes = self.shared.state.lock().ok()?.clone();
         serde_json::from_slice(&bytes).ok()
+    }
+
+    /// Stairways restored from the snapshot at start.
+    pub fn restored(&self) -> usize {
+        self.restored
     }
 
     /// The robot id.
@@ -321,6 +365,8 @@ struct Worker {
     last_maps: Instant,
     rate_mark: (Instant, u64, u64),
     rates: (f64, f64),
+    last_snapshot: Instant,
+    snapshot_frames: Option<usize>,
 }
 
 /// Own stairways and fleet ones closer than this are one \[m\].
@@ -361,10 +407,13 @@ impl Worker {
             last_maps: now,
             rate_mark: (now, 0, 0),
             rates: (0.0, 0.0),
+            last_snapshot: now,
+            snapshot_frames: None,
         })
     }
 
     fn run(mut self) -> NodeState {
+        self.refresh();
         self.ask_fleet();
         self.refresh();
         self.publish_all();
@@ -397,12 +446,41 @@ impl Worker {
             if self.last_maps.elapsed() >= self.options.maps_period {
                 self.publish_maps();
             }
+            if self.last_snapshot.elapsed() >= self.options.snapshot_period {
+                self.save();
+            }
         }
         self.mapper.finish();
         self.refresh();
         self.publish_all();
         self.publish_maps();
+        self.save();
         self.state()
+    }
+
+    /// Writes the snapshot, when there is one to write and something changed.
+    fn save(&mut self) {
+        self.last_snapshot = Instant::now();
+        let Some(path) = self.options.snapshot.clone() else {
+            return;
+        };
+        let (frames, _) = self.mapper.counts();
+        if self.snapshot_frames == Some(frames) {
+            return;
+        }
+        let result = self.mapper.snapshot().map_err(|e| e.to_string()).and_then(|mapper| {
+            let stored = Stored {
+                robot_id: self.options.robot_id.clone(),
+                saved_s: super::fleet::unix_now_s(),
+                stairways: self.stairway_reports(),
+                mapper,
+            };
+            snapshot::write(&path, &stored).map_err(|e| e.to_string())
+        });
+        match result {
+            Ok(()) => self.snapshot_frames = Some(frames),
+            Err(e) => self.shared.inbox().skip("snapshot_failed", format!("snapshot: {e}")),
+        }
     }
 
     /// The fleet map at start, so a node started late knows it at once.
@@ -467,7 +545,7 @@ impl Worker {
         let after = self.mapper.stairways().iter().map(|m| (m.id, m.observations)).collect::<Vec<_>>();
         if after != before {
             self.refresh();
-            self.publish_stairways(Some(stamp_s));
+            self.publish_stairways(Some(image.header.stamp.nanos()));
             let ms = arrival.at.elapsed().as_secs_f64() * 1e3;
             if self.latencies.len() >= 1000 {
                 self.latencies.pop_front();
@@ -621,23 +699,23 @@ impl Worker {
         }
     }
 
-    fn put_json<T: serde::Serialize>(&self, publisher: &Publisher<'_>, value: &T, stamp: Option<f64>) {
+    fn put_json<T: serde::Serialize>(&self, publisher: &Publisher<'_>, value: &T, stamp_ns: Option<u64>) {
         let Ok(bytes) = serde_json::to_vec(value) else {
             return;
         };
         let mut put = publisher.put(bytes).encoding(zenoh::bytes::Encoding::APPLICATION_JSON);
-        if let Some(s) = stamp {
-            put = put.attachment(s.to_le_bytes().to_vec());
+        if let Some(ns) = stamp_ns {
+            put = put.attachment(ns.to_le_bytes().to_vec());
         }
         if let Err(e) = put.wait() {
             tracing::warn!("{}: {e}", publisher.key_expr());
         }
     }
 
-    /// The stairway array; `stamp_s` (the depth frame that changed it)
-    /// goes along as an 8-byte little-endian f64 attachment.
-    fn publish_stairways(&self, stamp_s: Option<f64>) {
-        self.put_json(&self.out.stairways, &self.stairway_reports(), stamp_s);
+    /// The stairway array; the stamp of the depth frame that changed it
+    /// goes along as an attachment: nanoseconds, 8 bytes, little-endian.
+    fn publish_stairways(&self, stamp_ns: Option<u64>) {
+        self.put_json(&self.out.stairways, &self.stairway_reports(), stamp_ns);
     }
 
     fn publish_all(&mut self) {

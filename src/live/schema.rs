@@ -88,7 +88,8 @@ pub struct VerdictEntry {
     pub ok: bool,
     /// Failed or uncertain checks, in words with margins.
     pub reasons: Vec<String>,
-    /// Probability of being within every limit.
+    /// Probability of being within every limit (`null` when unknown).
+    #[serde(deserialize_with = "stairway_plugin::nan_if_null")]
     pub probability: f64,
     /// Cost of the traversal, when usable.
     pub cost: Option<f64>,

@@ -17,12 +17,30 @@ pub struct ZenohArgs {
     pub no_multicast: bool,
     /// `peer`, `client` or `router` (default: the config's, else peer).
     pub mode: Option<String>,
+    /// Further settings, `(key, JSON5 value)`, applied last
+    /// (`("transport/auth/usrpwd/user", "\"r1\"")`).
+    pub overrides: Vec<(String, String)>,
 }
 
 impl ZenohArgs {
     /// Peers that meet only on loopback: listen on `listen`, connect to `connect`, no multicast.
     pub fn loopback(listen: &[String], connect: &[String]) -> Self {
-        Self { config: None, connect: connect.to_vec(), listen: listen.to_vec(), no_multicast: true, mode: None }
+        Self {
+            config: None,
+            connect: connect.to_vec(),
+            listen: listen.to_vec(),
+            no_multicast: true,
+            mode: None,
+            overrides: Vec::new(),
+        }
+    }
+
+    /// The same, signing in as `user` with `password` (Zenoh's user/password authentication).
+    pub fn with_credentials(mut self, user: &str, password: &str) -> Self {
+        let quoted = |s: &str| serde_json::to_string(s).unwrap_or_default();
+        self.overrides.push(("transport/auth/usrpwd/user".into(), quoted(user)));
+        self.overrides.push(("transport/auth/usrpwd/password".into(), quoted(password)));
+        self
     }
 
     /// The same in `mode` (`peer`, `client`, `router`).
@@ -56,6 +74,9 @@ impl ZenohArgs {
         }
         if self.no_multicast {
             set(&mut config, "scouting/multicast/enabled", "false".into())?;
+        }
+        for (key, value) in &self.overrides {
+            set(&mut config, key, value.clone())?;
         }
         Ok(config)
     }

@@ -146,12 +146,16 @@ pub enum StepEstimate {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StdErrors {
     /// Step height \[m\].
+    #[serde(deserialize_with = "crate::nan_if_null")]
     pub step_height_m: f64,
     /// Step depth \[m\].
+    #[serde(deserialize_with = "crate::nan_if_null")]
     pub step_depth_m: f64,
     /// Width \[m\].
+    #[serde(deserialize_with = "crate::nan_if_null")]
     pub width_m: f64,
     /// Pitch \[deg\].
+    #[serde(deserialize_with = "crate::nan_if_null")]
     pub pitch_deg: f64,
 }
 
@@ -206,7 +210,7 @@ impl StairwayModel {
 }
 
 /// One tracked stairway.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Stairway {
     id: usize,
     grid: VoxelGrid,
@@ -265,6 +269,15 @@ impl Stairway {
     }
 }
 
+/// A tracker's stairways with their aggregates, as stored.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrackerState {
+    /// The next stairway's id.
+    pub next_id: usize,
+    /// Every tracked stairway.
+    pub stairways: Vec<Stairway>,
+}
+
 /// Turns detector observations and camera poses into stairway models.
 #[derive(Clone, Debug)]
 pub struct StairwayTracker {
@@ -283,6 +296,35 @@ impl StairwayTracker {
     /// The config.
     pub fn config(&self) -> &ModelConfig {
         &self.config
+    }
+
+    /// Everything tracked, aggregates included, to be stored and restored
+    /// with [`StairwayTracker::restore`].
+    pub fn state(&self) -> TrackerState {
+        TrackerState { next_id: self.next_id, stairways: self.stairways.clone() }
+    }
+
+    /// A tracker with `config` holding a stored [`TrackerState`]; a state
+    /// whose aggregates are on another voxel size, or whose ids collide,
+    /// is refused.
+    pub fn restore(config: ModelConfig, state: TrackerState) -> Result<Self, String> {
+        config.validate().map_err(|e| e.to_string())?;
+        let bad = |message: String| message;
+        if let Some(s) = state.stairways.iter().find(|s| (s.grid.size_m() - config.voxel_m).abs() > 1e-12) {
+            return Err(bad(format!(
+                "stored stairway {} is on {} m voxels, the config says {} m",
+                s.id,
+                s.grid.size_m(),
+                config.voxel_m
+            )));
+        }
+        let mut ids: Vec<usize> = state.stairways.iter().map(|s| s.id).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        if ids.len() != state.stairways.len() || ids.last().is_some_and(|&i| i >= state.next_id) {
+            return Err(bad("stored stairway ids collide or run past next_id".into()));
+        }
+        Ok(Self { config, next_id: state.next_id, stairways: state.stairways })
     }
 
     /// Adds one frame's observation, seen with the camera at

@@ -53,10 +53,32 @@ pub struct Voxel {
 }
 
 /// Points averaged per voxel of side `size_m`.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(from = "GridData", into = "GridData")]
 pub struct VoxelGrid {
     size_m: f64,
     voxels: KeyMap<Voxel>,
+}
+
+/// A grid as it is stored: its voxels in key order.
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+struct GridData {
+    size_m: f64,
+    voxels: Vec<(u64, Voxel)>,
+}
+
+impl From<VoxelGrid> for GridData {
+    fn from(g: VoxelGrid) -> Self {
+        let mut voxels: Vec<(u64, Voxel)> = g.voxels.into_iter().collect();
+        voxels.sort_unstable_by_key(|v| v.0);
+        Self { size_m: g.size_m, voxels }
+    }
+}
+
+impl From<GridData> for VoxelGrid {
+    fn from(d: GridData) -> Self {
+        Self { size_m: d.size_m, voxels: d.voxels.into_iter().collect() }
+    }
 }
 
 impl VoxelGrid {
