@@ -7,6 +7,7 @@ pub mod building;
 pub mod demo;
 pub mod eval;
 pub mod floor_picture;
+pub mod fuzz;
 pub mod live;
 pub mod outputs;
 pub mod pcd;

@@ -5,6 +5,7 @@
 
 mod buildings;
 mod detect;
+mod fuzz;
 mod model;
 mod octomap;
 mod pipeline;

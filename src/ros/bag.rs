@@ -160,8 +160,11 @@ impl McapMessages {
         loop {
             if self.current.is_none() {
                 let path = self.files.pop_front()?;
+                // A corrupt length must not make the reader ask for exabytes.
+                let options = mcap::sans_io::linear_reader::LinearReaderOptions::default()
+                    .with_record_length_limit(MAX_RECORD_BYTES);
                 match File::open(&path) {
-                    Ok(f) => self.current = Some((path, f, LinearReader::new(), 0)),
+                    Ok(f) => self.current = Some((path, f, LinearReader::new_with_options(options), 0)),
                     Err(e) => {
                         self.error = Some(BagError::Open { path, message: e.to_string() });
                         return None;
@@ -174,6 +177,12 @@ impl McapMessages {
                 continue;
             };
             let record = match event {
+                Ok(LinearReadEvent::ReadRequest(n)) if n > MAX_RECORD_BYTES => {
+                    let (path, offset) = (path.clone(), *offset);
+                    let message = format!("a record asks for {n} bytes, over the limit of {MAX_RECORD_BYTES}");
+                    self.fail(path, offset, message);
+                    return None;
+                }
                 Ok(LinearReadEvent::ReadRequest(n)) => {
                     match file.read(reader.insert(n)) {
                         Ok(k) => {
@@ -252,6 +261,10 @@ pub struct BagFrames {
     pub root: Option<String>,
     undecodable: usize,
 }
+
+/// The longest MCAP record read \[bytes\]: a chunk or message longer than
+/// this is taken as corruption (a depth image is about 0.6 MB, a chunk a few MB).
+pub const MAX_RECORD_BYTES: usize = 1 << 30;
 
 /// Frames kept waiting for TF before they are resolved anyway.
 const MAX_PENDING: usize = 30;
