@@ -177,9 +177,16 @@ impl McapMessages {
                 continue;
             };
             let record = match event {
-                Ok(LinearReadEvent::ReadRequest(n)) if n > MAX_RECORD_BYTES => {
+                Ok(LinearReadEvent::ReadRequest(n))
+                    if n > MAX_RECORD_BYTES
+                        || n as u64
+                            > file.metadata().map_or(u64::MAX, |m| m.len().saturating_sub(*offset)) + (64 << 10) =>
+                {
+                    // More than the limit, or more than the file still holds: a
+                    // corrupt length (reading on would allocate it for nothing).
                     let (path, offset) = (path.clone(), *offset);
-                    let message = format!("a record asks for {n} bytes, over the limit of {MAX_RECORD_BYTES}");
+                    let message =
+                        format!("a record asks for {n} bytes, more than the file holds or {MAX_RECORD_BYTES}");
                     self.fail(path, offset, message);
                     return None;
                 }

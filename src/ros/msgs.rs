@@ -376,8 +376,144 @@ pub struct CdrError {
 }
 
 /// Decodes a CDR message (with its encapsulation header) of a known type.
+/// The types Stairway reads are first walked field by field, so that a
+/// string or byte-array length past the message's end is refused before
+/// anything is allocated (the `cdr` crate allocates and zeroes a declared
+/// length before reading it: 4 GB for a garbage length).
 pub fn decode<T: serde::de::DeserializeOwned>(type_name: &'static str, bytes: &[u8]) -> Result<T, CdrError> {
+    if let Some(fields) = layout::of(type_name) {
+        layout::check(fields, bytes).map_err(|m| CdrError { type_name, source: cdr::Error::Message(m) })?;
+    }
     cdr::deserialize(bytes).map_err(|source| CdrError { type_name, source })
+}
+
+/// The CDR layouts of the messages Stairway reads, to check lengths.
+mod layout {
+    use super::types;
+
+    /// A field.
+    pub enum F {
+        /// One byte (`uint8`, `bool`).
+        U8,
+        /// Four bytes (`int32`, `uint32`).
+        U32,
+        /// A string: u32 length, then the bytes.
+        Str,
+        /// A byte array: u32 length, then the bytes.
+        Bytes,
+        /// A `float64[]`.
+        SeqF64,
+        /// A `float64[N]`.
+        ArrF64(usize),
+        /// A sequence of structs.
+        Seq(&'static [F]),
+        /// A nested struct.
+        Struct(&'static [F]),
+    }
+
+    const TIME: &[F] = &[F::U32, F::U32];
+    const HEADER: &[F] = &[F::Struct(TIME), F::Str];
+    const IMAGE: &[F] = &[F::Struct(HEADER), F::U32, F::U32, F::Str, F::U8, F::U32, F::Bytes];
+    const ROI: &[F] = &[F::U32, F::U32, F::U32, F::U32, F::U8];
+    const CAMERA_INFO: &[F] = &[
+        F::Struct(HEADER),
+        F::U32,
+        F::U32,
+        F::Str,
+        F::SeqF64,
+        F::ArrF64(9),
+        F::ArrF64(9),
+        F::ArrF64(12),
+        F::U32,
+        F::U32,
+        F::Struct(ROI),
+    ];
+    const TRANSFORM_STAMPED: &[F] = &[F::Struct(HEADER), F::Str, F::ArrF64(7)];
+    const TF: &[F] = &[F::Seq(TRANSFORM_STAMPED)];
+    const ODOMETRY: &[F] = &[F::Struct(HEADER), F::Str, F::ArrF64(7), F::ArrF64(36), F::ArrF64(6), F::ArrF64(36)];
+
+    /// The layout of `type_name`, if Stairway reads it.
+    pub fn of(type_name: &str) -> Option<&'static [F]> {
+        Some(match type_name {
+            types::IMAGE => IMAGE,
+            types::CAMERA_INFO => CAMERA_INFO,
+            types::TF => TF,
+            types::ODOMETRY => ODOMETRY,
+            _ => return None,
+        })
+    }
+
+    struct Walk<'a> {
+        body: &'a [u8],
+        pos: usize,
+        big: bool,
+    }
+
+    impl Walk<'_> {
+        fn align(&mut self, n: usize) {
+            self.pos = self.pos.div_ceil(n) * n;
+        }
+
+        fn take(&mut self, n: usize) -> Result<&[u8], String> {
+            let end = self.pos.checked_add(n).filter(|&e| e <= self.body.len());
+            let end =
+                end.ok_or_else(|| format!("{n} bytes at offset {} run past its {} bytes", self.pos, self.body.len()))?;
+            let out = &self.body[self.pos..end];
+            self.pos = end;
+            Ok(out)
+        }
+
+        fn u32(&mut self) -> Result<usize, String> {
+            self.align(4);
+            let b: [u8; 4] = self.take(4)?.try_into().map_err(|_| "cut short".to_owned())?;
+            Ok((if self.big { u32::from_be_bytes(b) } else { u32::from_le_bytes(b) }) as usize)
+        }
+
+        fn fields(&mut self, fields: &[F]) -> Result<(), String> {
+            for f in fields {
+                match f {
+                    F::U8 => drop(self.take(1)?),
+                    F::U32 => drop(self.u32()?),
+                    F::Str | F::Bytes => {
+                        let n = self.u32()?;
+                        self.take(n)?;
+                    }
+                    F::SeqF64 => {
+                        let n = self.u32()?;
+                        self.align(8);
+                        self.take(n.checked_mul(8).ok_or("a float64[] too long")?)?;
+                    }
+                    F::ArrF64(n) => {
+                        self.align(8);
+                        self.take(n * 8)?;
+                    }
+                    F::Seq(inner) => {
+                        let n = self.u32()?;
+                        if n > self.body.len() - self.pos {
+                            return Err(format!("{n} elements cannot fit in {} bytes", self.body.len() - self.pos));
+                        }
+                        for _ in 0..n {
+                            self.fields(inner)?;
+                        }
+                    }
+                    F::Struct(inner) => self.fields(inner)?,
+                }
+            }
+            Ok(())
+        }
+    }
+
+    /// Checks that every length in `bytes` (a CDR message with its
+    /// encapsulation header) fits within it.
+    pub fn check(fields: &[F], bytes: &[u8]) -> Result<(), String> {
+        let (header, body) = bytes.split_at_checked(4).ok_or("shorter than its encapsulation header")?;
+        let big = match header[1] {
+            0 => true,
+            1 => false,
+            k => return Err(format!("encapsulation kind {k} is not CDR_BE or CDR_LE")),
+        };
+        Walk { body, pos: 0, big }.fields(fields)
+    }
 }
 
 /// Encodes a message as little-endian CDR with its encapsulation header.
@@ -466,6 +602,27 @@ mod tests {
         assert_eq!(decode::<Image>(types::IMAGE, &bytes).unwrap(), img);
         assert!(decode::<Image>(types::IMAGE, &bytes[..bytes.len() - 3]).is_err());
         assert!(decode::<Image>(types::IMAGE, b"garbage").is_err());
+    }
+
+    #[test]
+    fn a_length_past_the_end_is_refused_before_anything_is_allocated() {
+        let img = Image { encoding: "16UC1".into(), data: vec![0; 8], ..Image::default() };
+        let mut bytes = encode(types::IMAGE, &img).unwrap();
+        let at = bytes.len() - 12; // the data's length prefix
+        bytes[at..at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
+        let started = std::time::Instant::now();
+        let e = decode::<Image>(types::IMAGE, &bytes).unwrap_err().to_string();
+        assert!(e.contains("run past"), "{e}");
+        assert!(started.elapsed() < std::time::Duration::from_millis(50));
+        for t in [types::CAMERA_INFO, types::TF, types::ODOMETRY] {
+            assert!(layout::check(layout::of(t).unwrap(), &[0, 1, 0, 0, 0xff, 0xff, 0xff, 0xff]).is_err());
+        }
+        let info = encode(types::CAMERA_INFO, &CameraInfo::default()).unwrap();
+        assert!(layout::check(layout::of(types::CAMERA_INFO).unwrap(), &info).is_ok());
+        let odom = encode(types::ODOMETRY, &Odometry::default()).unwrap();
+        assert!(layout::check(layout::of(types::ODOMETRY).unwrap(), &odom).is_ok());
+        let tf = TfMessage { transforms: vec![TransformStamped::default(); 3] };
+        assert!(layout::check(layout::of(types::TF).unwrap(), &encode(types::TF, &tf).unwrap()).is_ok());
     }
 
     #[test]
