@@ -17,7 +17,9 @@ fn main() {
         }
     };
     let mut build = cc::Build::new();
-    build.cpp(true).file("shim/shim.cpp").flag_if_supported("-std=c++17").warnings(false);
+    // NDEBUG: OctoMap's header templates, instantiated in the shim, print
+    // "Writing N nodes to output stream..." to stderr on every write without it.
+    build.cpp(true).file("shim/shim.cpp").flag_if_supported("-std=c++17").warnings(false).define("NDEBUG", None);
     for dir in &octomap.include_paths {
         build.include(dir);
     }

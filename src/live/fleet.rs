@@ -258,12 +258,20 @@ impl FleetMap {
             let w: f64 = reports.iter().map(|r| r.observations.max(1) as f64).sum();
             reports.iter().map(|r| r.observations.max(1) as f64 * f(r)).sum::<f64>() / w
         };
-        // Inverse-variance weighting; an unknown or zero error counts as the floor given.
+        // Inverse-variance weighting. A zero error counts as `floor` (no
+        // estimate is exact); an unknown one as ten times the value, so it
+        // weighs little but still counts when it is all there is.
         let fused = |value: &dyn Fn(&StairwayReport) -> f64, se: &dyn Fn(&StairwayReport) -> f64, floor: f64| {
             let (mut sw, mut swx) = (0.0, 0.0);
             for r in &reports {
                 let s = se(r);
-                let s = if s.is_finite() { s.max(floor) } else { 10.0 * floor.max(value(r).abs()) };
+                let s = if s.is_finite() && s > 0.0 {
+                    s
+                } else if s == 0.0 {
+                    floor
+                } else {
+                    10.0 * floor.max(value(r).abs())
+                };
                 let w = 1.0 / (s * s);
                 sw += w;
                 swx += w * value(r);
