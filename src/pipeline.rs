@@ -439,6 +439,7 @@ pub fn run(
         if let Err(e) = mapper.feed(&frame.depth, &frame.camera, &pose) {
             let reason = match e {
                 MapperError::Pose => "bad_pose",
+                MapperError::NoDepth => "no_depth",
                 _ => "bad_image",
             };
             skip(reason, format!("frame at {:.3} s: {e}", frame.stamp_s), &mut skip_log);

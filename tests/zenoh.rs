@@ -91,7 +91,7 @@ fn within<T>(limit: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
         if Instant::now() >= deadline {
             return None;
         }
-        std::thread::sleep(Duration::from_millis(100));
+        std::thread::sleep(Duration::from_millis(10));
     }
 }
 
@@ -536,4 +536,123 @@ fn a_killed_node_restarts_from_its_last_whole_snapshot_and_sigterm_stops_it_clea
     let after = snapshot::read(&snap).expect("the final snapshot is whole");
     assert!(after.saved_s >= last.saved_s);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_frames_intrinsics_and_poses_are_skipped_by_reason_and_change_no_model() {
+    use stairway::ros::bag::McapMessages;
+    let port = free_port();
+    let hub = router(port);
+    let mut options = NodeOptions::new("b1", spot());
+    options.status_period = Duration::from_millis(20);
+    let node = Node::start(client(port), options).expect("node");
+    let feeder = client(port);
+    let mut messages = McapMessages::open(&recording("lobby-approach")).expect("bag");
+    let mut publishers = std::collections::HashMap::new();
+    let done = |n: &Node| n.state().map_or(0, |s| s.status.frames_processed + s.status.skipped.values().sum::<u64>());
+    let mut sent = 0u64;
+    let mut last: Option<(u64, Vec<u8>, Vec<u8>)> = None; // stamp, tf, depth of the last frame
+    let mut put = |topic: &str, bytes: Vec<u8>| {
+        let p = publishers.entry(topic.to_owned()).or_insert_with(|| {
+            let p = feeder
+                .declare_publisher(topic_key(None, topic))
+                .congestion_control(zenoh::qos::CongestionControl::Block)
+                .wait()
+                .expect("publisher");
+            assert!(wait_for_match(&p, Duration::from_secs(10)), "{topic}");
+            p
+        });
+        p.put(bytes).wait().expect("put");
+    };
+    // The first 200 frames, one at a time: the node models the main stairway.
+    let mut tf = Vec::new();
+    while let Some(m) = messages.next_message() {
+        match m.channel.topic.as_str() {
+            "/tf" => tf = m.data.clone(),
+            "/camera/depth/image_raw" => {
+                last = Some((m.log_time_ns, tf.clone(), m.data.clone()));
+                sent += 1;
+            }
+            _ => {}
+        }
+        put(&m.channel.topic, m.data);
+        if m.channel.topic == "/camera/depth/image_raw" {
+            within(Duration::from_secs(10), || (done(&node) == sent).then_some(()))
+                .unwrap_or_else(|| panic!("frame {sent} not taken: {:?}", node.state().map(|s| s.status)));
+            if sent == 200 {
+                break;
+            }
+        }
+    }
+    let before = within(Duration::from_secs(10), || node.state().filter(|s| !s.stairways.is_empty()))
+        .expect("a stairway from 200 frames")
+        .stairways;
+    let (stamp_ns, tf_bytes, depth_bytes) = last.expect("frames");
+    let image: Image = msgs::decode(types::IMAGE, &depth_bytes).expect("image");
+    let tf_msg: TfMessage = msgs::decode(types::TF, &tf_bytes).expect("tf");
+    let at = |k: u64| Time::from_seconds((stamp_ns + k * 33_000_000) as f64 * 1e-9);
+    let frame_at = |t: Time, image: &Image| {
+        let mut i = image.clone();
+        i.header.stamp = t;
+        msgs::encode(types::IMAGE, &i).expect("encode")
+    };
+    let tf_at = |t: Time, shift_m: f64| {
+        let mut m = tf_msg.clone();
+        for x in &mut m.transforms {
+            x.header.stamp = t;
+            if x.child_frame_id == "base_link" {
+                x.transform.translation.x += shift_m;
+            }
+        }
+        msgs::encode(types::TF, &m).expect("encode")
+    };
+    let mut expect = |reason: &str, tf: Option<Vec<u8>>, info: Option<Vec<u8>>, depth: Vec<u8>| {
+        if let Some(tf) = tf {
+            put("/tf", tf);
+        }
+        if let Some(info) = info {
+            put("/camera/depth/camera_info", info);
+        }
+        put("/camera/depth/image_raw", depth);
+        sent += 1;
+        let s = within(Duration::from_secs(10), || {
+            let s = node.state()?.status;
+            (s.frames_processed + s.skipped.values().sum::<u64>() == sent).then_some(s)
+        })
+        .unwrap_or_else(|| panic!("{reason}: not taken"));
+        assert!(s.skipped.get(reason).copied().unwrap_or(0) >= 1, "{reason}: {:?}", s.skipped);
+    };
+    // Depth all NaN, all negative, all infinite (32FC1), all zero (16UC1).
+    for (k, value) in [f32::NAN, -1.0, f32::INFINITY].into_iter().enumerate() {
+        let mut i = image.clone();
+        i.encoding = "32FC1".into();
+        i.step = i.width * 4;
+        i.data = (0..i.width * i.height).flat_map(|_| value.to_le_bytes()).collect();
+        let t = at(k as u64 + 1);
+        expect("no_depth", Some(tf_at(t, 0.0)), None, frame_at(t, &i));
+    }
+    let mut zero = image.clone();
+    zero.data.iter_mut().for_each(|b| *b = 0);
+    expect("no_depth", Some(tf_at(at(4), 0.0)), None, frame_at(at(4), &zero));
+    // Intrinsics zero, negative, NaN, absurd: refused by name; then good ones again.
+    let info_of = |fx: f64| {
+        let mut i = camera_info(at(5));
+        i.k[0] = fx;
+        msgs::encode(types::CAMERA_INFO, &i).expect("encode")
+    };
+    for (k, fx) in [0.0, -580.0, f64::NAN, 1e9].into_iter().enumerate() {
+        let t = at(5 + k as u64);
+        expect("bad_camera_info", Some(tf_at(t, 0.0)), Some(info_of(fx)), frame_at(t, &image));
+    }
+    let good_info = msgs::encode(types::CAMERA_INFO, &camera_info(at(9))).expect("encode");
+    // Time going backwards, a teleport of 10 m, no pose at all.
+    expect("time_backwards", None, Some(good_info), frame_at(at(0), &image));
+    expect("pose_jump", Some(tf_at(at(10), 10.0)), None, frame_at(at(10), &image));
+    expect("no_pose", None, None, frame_at(at(1000), &image));
+    // The model is what it was.
+    let after = node.state().expect("state").stairways;
+    assert_eq!(after, before, "a bad frame changed a model");
+    node.shutdown().expect("shutdown");
+    feeder.close().wait().expect("close");
+    hub.close().wait().expect("close");
 }

@@ -91,6 +91,9 @@ pub enum MapperError {
     /// A schedule value out of range.
     #[error("schedule: {0}")]
     Schedule(String),
+    /// A frame with no valid depth reading (all zero, NaN, negative or infinite).
+    #[error("no valid depth reading in the frame")]
+    NoDepth,
     /// A stored state that cannot be restored.
     #[error("snapshot: {0}")]
     Restore(String),
@@ -190,6 +193,9 @@ impl StairwayMapper {
             .all(|v| v.is_finite());
         if !finite {
             return Err(MapperError::Pose);
+        }
+        if depth.valid_count() == 0 {
+            return Err(MapperError::NoDepth);
         }
         let up = map_from_camera.rotation.inverse() * Vector3::z();
         let observation = self.detector.detect(depth, camera, Some(up))?;
@@ -447,7 +453,11 @@ mod tests {
         let camera = PinholeCamera::kinect_v1();
         let level =
             Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.5), UnitQuaternion::from_euler_angles(-1.7, 0.0, 0.0));
-        for value in [f32::NAN, 0.0, -1.0, f32::INFINITY, 1e9] {
+        for value in [f32::NAN, 0.0, -1.0, f32::INFINITY, f32::NEG_INFINITY] {
+            let depth = DepthImage::from_fn(640, 480, |_, _| value);
+            assert!(matches!(mapper.feed(&depth, &camera, &level), Err(MapperError::NoDepth)), "{value}");
+        }
+        for value in [1e9, 0.001] {
             let depth = DepthImage::from_fn(640, 480, |_, _| value);
             let outcome = mapper.feed(&depth, &camera, &level).unwrap();
             assert!(!outcome.detected, "{value}");
@@ -458,7 +468,7 @@ mod tests {
         let small = DepthImage::from_fn(320, 240, |_, _| 2.0);
         assert!(mapper.feed(&small, &camera, &level).is_err(), "an image that does not fit the camera");
         assert!(mapper.stairways().is_empty() && mapper.portals().is_empty());
-        assert_eq!(mapper.counts(), (5, 0));
+        assert_eq!(mapper.counts(), (2, 0));
     }
 
     #[test]

@@ -538,7 +538,11 @@ impl Worker {
                 self.detections += u64::from(outcome.detected);
             }
             Err(e) => {
-                let reason = if matches!(e, MapperError::Pose) { "bad_pose" } else { "bad_image" };
+                let reason = match e {
+                    MapperError::Pose => "bad_pose",
+                    MapperError::NoDepth => "no_depth",
+                    _ => "bad_image",
+                };
                 return self.skip(FrameSkip { reason, detail: format!("frame at {stamp_s:.3} s: {e}") });
             }
         }
