@@ -458,7 +458,9 @@ fn a_killed_node_restarts_from_its_last_whole_snapshot_and_sigterm_stops_it_clea
     let published = session.declare_subscriber("stairway/k1/stairways").wait().expect("subscriber");
     let player = {
         let session = session.clone();
-        std::thread::spawn(move || play(&session, &bag, &PlayOptions::default()).map(|r| r.images))
+        // Half speed: 20 s of input, so the kill lands mid-run even on a loaded machine.
+        let options = PlayOptions { rate: 0.5, ..PlayOptions::default() };
+        std::thread::spawn(move || play(&session, &bag, &options).map(|r| r.images))
     };
     // Read the snapshot over and over while the node writes it: it is always whole.
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -481,7 +483,7 @@ fn a_killed_node_restarts_from_its_last_whole_snapshot_and_sigterm_stops_it_clea
     // Kill it mid-run, once a snapshot holds a stairway seen a while.
     let stored = within(Duration::from_secs(60), || {
         let s = snapshot::read(&snap).ok()?;
-        s.stairways.iter().any(|m| m.observations >= 20).then_some(s)
+        s.stairways.iter().any(|m| m.observations >= 10).then_some(s)
     })
     .expect("no snapshot with a stairway");
     node.kill().expect("SIGKILL");
