@@ -52,9 +52,7 @@ fn main() -> anyhow::Result<()> {
             execs += 1;
             if std::panic::catch_unwind(|| run(target, &input)).is_err() {
                 crashes += 1;
-                let hash = input
-                    .iter()
-                    .fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
+                let hash = stairway::live::snapshot::fnv1a(&input);
                 std::fs::create_dir_all(crashes_dir)?;
                 let path = crashes_dir.join(format!("{target}-{hash:016x}.bin"));
                 std::fs::write(&path, &input)?;

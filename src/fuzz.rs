@@ -36,18 +36,6 @@ fn camera() -> PinholeCamera {
     PinholeCamera::kinect_v1()
 }
 
-fn info(c: &PinholeCamera) -> CameraInfo {
-    CameraInfo {
-        header: Header { stamp: Time::from_seconds(1.0), frame_id: "cam".into() },
-        height: c.height,
-        width: c.width,
-        distortion_model: "plumb_bob".into(),
-        d: vec![0.0; 5],
-        k: [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
-        ..CameraInfo::default()
-    }
-}
-
 /// Runs `target` on `bytes`. Unknown targets do nothing.
 pub fn run(target: &str, bytes: &[u8]) {
     match target {
@@ -131,6 +119,13 @@ fn mcap(bytes: &[u8]) {
     let _ = std::fs::remove_file(&path);
 }
 
+/// A temporary folder of its own for each call (tests call [`seeds`] from several threads at once).
+fn scratch_dir(what: &str) -> std::path::PathBuf {
+    static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    std::env::temp_dir().join(format!("stairway-fuzz-{what}-{}-{n}", std::process::id()))
+}
+
 /// Valid inputs of `target`, to mutate.
 pub fn seeds(target: &str) -> Vec<Vec<u8>> {
     let c = PinholeCamera::new(16, 12, 15.0, 15.0, 8.0, 6.0).unwrap_or(camera());
@@ -147,7 +142,10 @@ pub fn seeds(target: &str) -> Vec<Vec<u8>> {
             float.data = (0..c.width * c.height).flat_map(|i| (i as f32 * 0.01).to_le_bytes()).collect();
             vec![enc(msgs::encode(types::IMAGE, &image)), enc(msgs::encode(types::IMAGE, &float))]
         }
-        "cdr_camera_info" => vec![enc(msgs::encode(types::CAMERA_INFO, &info(&c)))],
+        "cdr_camera_info" => {
+            let info = CameraInfo::pinhole(Header { stamp, frame_id: "cam".into() }, &c);
+            vec![enc(msgs::encode(types::CAMERA_INFO, &info))]
+        }
         "cdr_tf" => vec![enc(msgs::encode(types::TF, &tf))],
         "cdr_odometry" => {
             let o = Odometry {
@@ -158,7 +156,7 @@ pub fn seeds(target: &str) -> Vec<Vec<u8>> {
             vec![enc(msgs::encode(types::ODOMETRY, &o))]
         }
         "mcap" => {
-            let dir = std::env::temp_dir().join(format!("stairway-fuzz-seed-{}", std::process::id()));
+            let dir = scratch_dir("seed");
             let bag = BagWriter::create(&dir).and_then(|mut w| {
                 w.write_static(1.0, &Isometry3::identity())?;
                 for k in 0..3 {
@@ -181,7 +179,7 @@ pub fn seeds(target: &str) -> Vec<Vec<u8>> {
         "fleet_json" => vec![br#"[{"id":0,"observations":50,"centroid_m":[5.0,1.0,1.0],"size_m":{"height":2.0,"width":1.2,"depth":3.0},"yaw_rad":0.0,"pitch_deg":32.0,"step_height_m":0.175,"step_depth_m":0.28,"step_count":10,"bottom_m":[3.5,1.0,0.0],"top_m":[6.5,1.0,2.0],"std_error":{"step_height_m":0.001,"step_depth_m":null,"width_m":0.02,"pitch_deg":0.3},"converged":true,"robots":[{"robot_id":"a","stairway":0,"observations":50,"last_seen_s":1.0}]}]"#.to_vec()],
         "snapshot" => {
             let mapper = StairwayMapper::new(MapperConfig::default()).and_then(|m| m.snapshot());
-            let dir = std::env::temp_dir().join(format!("stairway-fuzz-snap-{}", std::process::id()));
+            let dir = scratch_dir("snap");
             let _ = std::fs::create_dir_all(&dir);
             let path = dir.join("s");
             let bytes = mapper.ok().and_then(|mapper| {

@@ -12,11 +12,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use base64::Engine;
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::UnitQuaternion;
 use serde_json::{json, Value};
 use stairway_costmap::{FloorPlanner, VerdictConfig};
 
-use crate::pipeline::{Findings, InputFrame, RunResult};
+use crate::pipeline::{Drawing, Findings, InputFrame, RunResult};
 use crate::ros::msgs::{self, types, Header, Image, Time};
 
 /// Writes the input depth every `depth_every`-th frame, then the results, into one MCAP.
@@ -113,12 +113,9 @@ fn pose(p: [f64; 3], q: UnitQuaternion<f64>) -> Value {
     json!({ "position": point(p), "orientation": { "x": q.i, "y": q.j, "z": q.k, "w": q.w } })
 }
 
-fn colour(ok: bool, alpha: f64) -> Value {
-    if ok {
-        json!({ "r": 0.15, "g": 0.7, "b": 0.25, "a": alpha })
-    } else {
-        json!({ "r": 0.85, "g": 0.15, "b": 0.15, "a": alpha })
-    }
+fn colour(drawing: &Drawing, alpha: f64) -> Value {
+    let [r, g, b] = drawing.rgb();
+    json!({ "r": r, "g": g, "b": b, "a": alpha })
 }
 
 /// One entity per stairway: its box, its plane (a thin box along the
@@ -129,30 +126,23 @@ pub fn scene(result: &Findings, robot: &str, stamp: Time) -> Value {
         .stairways()
         .into_iter()
         .map(|m| {
-            let verdict = result.verdict(robot, m.id);
-            let ok = verdict.is_some_and(|v| v.ok);
-            let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), m.yaw_rad);
+            let drawing = result.drawing(m, robot);
+            let (yaw, slope, label) = (drawing.yaw, drawing.slope, &drawing.label);
             let [h, w, d] = m.size_m;
-            let slope = yaw * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -m.pitch_deg.to_radians());
             let length = h.hypot(d);
             let edges: Vec<Value> = m.edges_m.iter().flat_map(|e| [point(e[0]), point(e[1])]).collect();
-            let why = verdict.map_or_else(|| "rests on no mapped floor".to_owned(), |v| if v.ok { "ok".into() } else { v.reasons.join("; ") });
-            let label = format!(
-                "stairway {}: h {:.3} m, d {:.3} m, W {:.2} m, P {:.1} deg\n{robot}: {why}",
-                m.id, m.step_height_m, m.step_depth_m, w, m.pitch_deg
-            );
             json!({
                 "timestamp": ts(stamp), "frame_id": result.frame_id, "id": format!("stairway-{}", m.id),
                 "lifetime": { "sec": 0, "nsec": 0 }, "frame_locked": false, "metadata": [],
                 "arrows": [], "spheres": [], "cylinders": [], "triangles": [], "models": [],
                 "cubes": [
-                    { "pose": pose(m.centroid_m, yaw), "size": { "x": d, "y": w, "z": h }, "color": colour(ok, 0.15) },
-                    { "pose": pose(m.centroid_m, slope), "size": { "x": length, "y": w, "z": 0.01 }, "color": colour(ok, 0.45) }
+                    { "pose": pose(m.centroid_m, yaw), "size": { "x": d, "y": w, "z": h }, "color": colour(&drawing, 0.15) },
+                    { "pose": pose(m.centroid_m, slope), "size": { "x": length, "y": w, "z": 0.01 }, "color": colour(&drawing, 0.45) }
                 ],
                 "lines": [{ "type": 2, "pose": pose([0.0; 3], UnitQuaternion::identity()), "thickness": 0.03,
-                            "scale_invariant": false, "points": edges, "color": colour(ok, 1.0), "colors": [], "indices": [] }],
+                            "scale_invariant": false, "points": edges, "color": colour(&drawing, 1.0), "colors": [], "indices": [] }],
                 "texts": [{ "pose": pose([m.top_m[0], m.top_m[1], m.top_m[2] + 0.5], UnitQuaternion::identity()),
-                            "billboard": true, "font_size": 14.0, "scale_invariant": true, "color": colour(ok, 1.0), "text": label }]
+                            "billboard": true, "font_size": 14.0, "scale_invariant": true, "color": colour(&drawing, 1.0), "text": label }]
             })
         })
         .collect();

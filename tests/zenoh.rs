@@ -126,6 +126,21 @@ fn robots_of(s: &stairway::live::schema::FleetStairway) -> Vec<String> {
     r
 }
 
+/// The fleet's state once it holds two stairways, the main one seen by
+/// exactly `main` and the service stair by exactly `service` (within 20 s).
+fn settled(fleet: &FleetService, main: &[&str], service: &[&str]) -> Option<FleetState> {
+    within(Duration::from_secs(20), || {
+        let s = fleet.state();
+        let (m, v) = (fleet_one(&s, "main"), fleet_one(&s, "service"));
+        let done = s.stairways.len() == 2
+            && m.len() == 1
+            && v.len() == 1
+            && robots_of(m[0]) == main
+            && robots_of(v[0]) == service;
+        done.then_some(s)
+    })
+}
+
 #[test]
 fn three_robots_share_one_map_a_late_node_learns_it_and_a_robot_that_reconnects_loses_nothing() {
     let port = free_port();
@@ -138,18 +153,8 @@ fn three_robots_share_one_map_a_late_node_learns_it_and_a_robot_that_reconnects_
         p.join().expect("player");
     }
     // Both stairways, each once: the main one from r1 and r2, the service stair from r3.
-    let state = within(Duration::from_secs(20), || {
-        let s = fleet.state();
-        let main = fleet_one(&s, "main");
-        let service = fleet_one(&s, "service");
-        let done = s.stairways.len() == 2
-            && main.len() == 1
-            && service.len() == 1
-            && robots_of(main[0]) == ["r1", "r2"]
-            && robots_of(service[0]) == ["r3"];
-        done.then_some(s)
-    })
-    .unwrap_or_else(|| panic!("fleet map never settled: {:#?}", fleet.state().stairways));
+    let state = settled(&fleet, &["r1", "r2"], &["r3"])
+        .unwrap_or_else(|| panic!("fleet map never settled: {:#?}", fleet.state().stairways));
     let main = fleet_one(&state, "main")[0];
     let t = truth("main");
     assert!((main.model.step_height_m - t.rise_m).abs() < 0.01, "main h {}", main.model.step_height_m);
@@ -188,18 +193,8 @@ fn three_robots_share_one_map_a_late_node_learns_it_and_a_robot_that_reconnects_
     assert_eq!(fleet_one(&fleet.state(), "service").len(), 1);
     let r3 = node(port, "r3");
     player(port, "r3", "lobby-approach").join().expect("player");
-    let state = within(Duration::from_secs(20), || {
-        let s = fleet.state();
-        let main = fleet_one(&s, "main");
-        let service = fleet_one(&s, "service");
-        let done = s.stairways.len() == 2
-            && main.len() == 1
-            && robots_of(main[0]) == ["r1", "r2", "r3"]
-            && service.len() == 1
-            && robots_of(service[0]) == ["r3"];
-        done.then_some(s)
-    })
-    .unwrap_or_else(|| panic!("r3's return was not merged: {:#?}", fleet.state().stairways));
+    let state = settled(&fleet, &["r1", "r2", "r3"], &["r3"])
+        .unwrap_or_else(|| panic!("r3's return was not merged: {:#?}", fleet.state().stairways));
     assert_eq!(state.robots.len(), 4, "r1-r3, and r4 with nothing seen");
 
     for n in nodes.into_iter().chain([r3, late]) {
@@ -211,16 +206,7 @@ fn three_robots_share_one_map_a_late_node_learns_it_and_a_robot_that_reconnects_
 }
 
 fn camera_info(stamp: Time) -> CameraInfo {
-    let c = stairway_plugin::PinholeCamera::kinect_v1();
-    CameraInfo {
-        header: Header { stamp, frame_id: "cam".into() },
-        height: c.height,
-        width: c.width,
-        distortion_model: "plumb_bob".into(),
-        d: vec![0.0; 5],
-        k: [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
-        ..CameraInfo::default()
-    }
+    CameraInfo::pinhole(Header { stamp, frame_id: "cam".into() }, &stairway_plugin::PinholeCamera::kinect_v1())
 }
 
 fn depth_image(stamp: Time, step_extra: u32) -> Image {

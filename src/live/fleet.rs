@@ -125,7 +125,8 @@ fn yaw_gap_deg(a: f64, b: f64) -> f64 {
     d.min(std::f64::consts::TAU - d).to_degrees()
 }
 
-fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+/// The distance between two points \[m\].
+pub fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 

@@ -22,7 +22,7 @@ use zenoh::query::Queryable;
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
-use super::fleet::FleetConfig;
+use super::fleet::{distance, FleetConfig};
 use super::keys::{robot_key, topic_key, valid_id, Topics, FLEET};
 use super::ros_out::{costmap_msg, map_msg, markers};
 use super::schema::{FleetStairway, Latency, NodeState, Source, StairwayReport, Status, VerdictEntry, Verdicts};
@@ -360,6 +360,10 @@ struct Worker {
     detections: u64,
     latencies: VecDeque<f64>,
     portals: Vec<Portal>,
+    /// This robot's verdict on each portal, made with the portals.
+    judged: Vec<(RobotProfile, Vec<stairway_costmap::Verdict>)>,
+    /// The state as of the last refresh: what is published and answered.
+    current: NodeState,
     fleet: Vec<FleetStairway>,
     last_status: Instant,
     last_maps: Instant,
@@ -402,6 +406,8 @@ impl Worker {
             detections: 0,
             latencies: VecDeque::new(),
             portals: Vec::new(),
+            judged: Vec::new(),
+            current: NodeState::default(),
             fleet: Vec::new(),
             last_status: now,
             last_maps: now,
@@ -472,7 +478,7 @@ impl Worker {
             let stored = Stored {
                 robot_id: self.options.robot_id.clone(),
                 saved_s: super::fleet::unix_now_s(),
-                stairways: self.stairway_reports(),
+                stairways: self.current.stairways.clone(),
                 mapper,
             };
             snapshot::write(&path, &stored).map_err(|e| e.to_string())
@@ -567,7 +573,7 @@ impl Worker {
         let mut inbox = self.shared.inbox();
         loop {
             if self.root.is_none() {
-                self.root = ["map", "odom"].into_iter().find(|r| inbox.tf.reaches(r, frame)).map(str::to_owned);
+                self.root = inbox.tf.root_of(frame).map(str::to_owned);
             }
             if let Some(root) = &self.root {
                 if let Some(p) = inbox.tf.lookup(root, frame, stamp_s) {
@@ -593,6 +599,7 @@ impl Worker {
     /// Portals, verdicts and the fleet's stairways, recomputed.
     fn refresh(&mut self) {
         self.portals = self.mapper.portals();
+        self.judged = judge_all(&self.robots(), &self.portals);
         let fleet = self.shared.inbox().fleet.take();
         if let Some(bytes) = fleet {
             match parse_fleet(&bytes, &self.options.fleet) {
@@ -600,8 +607,8 @@ impl Worker {
                 Err(e) => self.shared.inbox().skip("bad_fleet_stairways", e),
             }
         }
-        let state = self.state();
-        if let Ok(bytes) = serde_json::to_vec(&state) {
+        self.current = self.state();
+        if let Ok(bytes) = serde_json::to_vec(&self.current) {
             if let Ok(mut g) = self.shared.state.lock() {
                 *g = Arc::new(bytes);
             }
@@ -619,14 +626,7 @@ impl Worker {
             .iter()
             .filter(|f| {
                 let mine = f.robots.iter().any(|c| c.robot_id == self.options.robot_id);
-                let near = own.iter().any(|m| {
-                    let c = f.model.centroid_m;
-                    ((m.centroid_m[0] - c[0]).powi(2)
-                        + (m.centroid_m[1] - c[1]).powi(2)
-                        + (m.centroid_m[2] - c[2]).powi(2))
-                    .sqrt()
-                        < SAME_STAIRWAY_M
-                });
+                let near = own.iter().any(|m| distance(m.centroid_m, f.model.centroid_m) < SAME_STAIRWAY_M);
                 !mine && !near
             })
             .collect()
@@ -635,10 +635,10 @@ impl Worker {
     fn verdicts(&self) -> Verdicts {
         let robot = &self.options.robot;
         let config = VerdictConfig::default();
-        let own = judge_all(&self.robots(), &self.portals);
         let mut entries = Vec::new();
         let mut links = Vec::new();
-        for (i, (p, v)) in self.portals.iter().zip(&own[0].1).enumerate() {
+        let own = self.judged.first().map_or(&[][..], |(_, v)| v.as_slice());
+        for (i, (p, v)) in self.portals.iter().zip(own).enumerate() {
             links.extend(FloorLink::of(i, p, v, robot.may_descend));
             entries.push(entry(p.stairway, Source::Own, p, v));
         }
@@ -660,11 +660,14 @@ impl Worker {
         }
     }
 
+    /// The models, portals and this robot's verdicts as of the last refresh.
+    fn findings<'a>(&'a self, frame_id: &'a str) -> Findings<'a> {
+        Findings { frame_id, mapper: &self.mapper, portals: &self.portals, verdicts: &self.judged }
+    }
+
     fn stairway_reports(&self) -> Vec<StairwayReport> {
-        let verdicts = judge_all(&self.robots(), &self.portals);
         let frame_id = self.frame_id();
-        let findings =
-            Findings { frame_id: &frame_id, mapper: &self.mapper, portals: &self.portals, verdicts: &verdicts };
+        let findings = self.findings(&frame_id);
         self.mapper.stairways().into_iter().map(|m| findings.stairway_report(m)).collect()
     }
 
@@ -719,7 +722,7 @@ impl Worker {
     /// The stairway array; the stamp of the depth frame that changed it
     /// goes along as an attachment: nanoseconds, 8 bytes, little-endian.
     fn publish_stairways(&self, stamp_ns: Option<u64>) {
-        self.put_json(&self.out.stairways, &self.stairway_reports(), stamp_ns);
+        self.put_json(&self.out.stairways, &self.current.stairways, stamp_ns);
     }
 
     fn publish_all(&mut self) {
@@ -732,7 +735,7 @@ impl Worker {
         self.last_status = now;
         self.publish_stairways(None);
         self.put_json(&self.out.portals, &self.portals, None);
-        self.put_json(&self.out.verdicts, &self.verdicts(), None);
+        self.put_json(&self.out.verdicts, &self.current.verdicts, None);
         self.put_json(&self.out.status, &self.status(), None);
     }
 
@@ -742,9 +745,7 @@ impl Worker {
         self.last_maps = Instant::now();
         let frame_id = self.frame_id();
         let stamp = self.stamp;
-        let verdicts = judge_all(&self.robots(), &self.portals);
-        let findings =
-            Findings { frame_id: &frame_id, mapper: &self.mapper, portals: &self.portals, verdicts: &verdicts };
+        let findings = self.findings(&frame_id);
         let array = markers(&findings, &self.options.robot.name, stamp);
         let mut messages = vec![(self.out.markers.key_expr().to_string(), msgs::encode(types::MARKER_ARRAY, &array))];
         let ns = self.options.namespace.as_deref();

@@ -3,7 +3,7 @@
 //! robot's costmap in nav2's published values) and a
 //! `visualization_msgs/msg/MarkerArray` of the stairways.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::UnitQuaternion;
 use stairway_costmap::{Costmap, INSCRIBED, LETHAL, NO_INFORMATION};
 use stairway_plugin::{Occupancy, OccupancyGrid};
 
@@ -60,14 +60,6 @@ pub fn costmap_msg(grid: &OccupancyGrid, costmap: &Costmap, frame_id: &str, stam
     OccupancyGridMsg { header: Header { stamp, frame_id: frame_id.into() }, info: info(grid, stamp), data }
 }
 
-fn colour(ok: bool, a: f32) -> ColorRgba {
-    if ok {
-        ColorRgba { r: 0.15, g: 0.7, b: 0.25, a }
-    } else {
-        ColorRgba { r: 0.85, g: 0.15, b: 0.15, a }
-    }
-}
-
 fn pose(p: [f64; 3], q: UnitQuaternion<f64>) -> Pose {
     Pose { position: V3 { x: p[0], y: p[1], z: p[2] }, orientation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w } }
 }
@@ -80,10 +72,12 @@ pub fn markers(findings: &Findings, robot: &str, stamp: Time) -> MarkerArray {
     let base = Marker { header: header.clone(), ns: "stairway".into(), ..Marker::default() };
     let mut markers = vec![Marker { action: Marker::DELETE_ALL, ..base.clone() }];
     for m in findings.mapper.stairways() {
-        let verdict = findings.verdict(robot, m.id);
-        let ok = verdict.is_some_and(|v| v.ok);
-        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), m.yaw_rad);
-        let slope = yaw * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -m.pitch_deg.to_radians());
+        let drawing = findings.drawing(m, robot);
+        let (yaw, slope) = (drawing.yaw, drawing.slope);
+        let colour = |a: f32| {
+            let [r, g, b] = drawing.rgb();
+            ColorRgba { r, g, b, a }
+        };
         let [h, w, d] = m.size_m;
         let id = (m.id as i32).saturating_mul(4);
         let cube = |id: i32, p: Pose, scale: V3, color: ColorRgba| Marker {
@@ -94,31 +88,24 @@ pub fn markers(findings: &Findings, robot: &str, stamp: Time) -> MarkerArray {
             color,
             ..base.clone()
         };
-        markers.push(cube(id, pose(m.centroid_m, yaw), V3 { x: d, y: w, z: h }, colour(ok, 0.15)));
-        markers.push(cube(id + 1, pose(m.centroid_m, slope), V3 { x: h.hypot(d), y: w, z: 0.01 }, colour(ok, 0.45)));
+        markers.push(cube(id, pose(m.centroid_m, yaw), V3 { x: d, y: w, z: h }, colour(0.15)));
+        markers.push(cube(id + 1, pose(m.centroid_m, slope), V3 { x: h.hypot(d), y: w, z: 0.01 }, colour(0.45)));
         markers.push(Marker {
             id: id + 2,
             kind: Marker::LINE_LIST,
             pose: pose([0.0; 3], UnitQuaternion::identity()),
             scale: V3 { x: 0.03, ..V3::default() },
-            color: colour(ok, 1.0),
+            color: colour(1.0),
             points: m.edges_m.iter().flat_map(|e| e.map(|p| V3 { x: p[0], y: p[1], z: p[2] })).collect(),
             ..base.clone()
         });
-        let why = verdict.map_or_else(
-            || "rests on no mapped floor".to_owned(),
-            |v| if v.ok { "ok".into() } else { v.reasons.join("; ") },
-        );
         markers.push(Marker {
             id: id + 3,
             kind: Marker::TEXT_VIEW_FACING,
             pose: pose([m.top_m[0], m.top_m[1], m.top_m[2] + 0.5], UnitQuaternion::identity()),
             scale: V3 { z: 0.2, ..V3::default() },
-            color: colour(ok, 1.0),
-            text: format!(
-                "stairway {}: h {:.3} m, d {:.3} m, W {:.2} m, P {:.1} deg\n{robot}: {why}",
-                m.id, m.step_height_m, m.step_depth_m, w, m.pitch_deg
-            ),
+            color: colour(1.0),
+            text: drawing.label.clone(),
             lifetime: Duration::default(),
             ..base.clone()
         });

@@ -443,7 +443,7 @@ impl BagFrames {
             }
         }
         if self.root.is_none() {
-            self.root = ["map", "odom"].into_iter().find(|r| self.tf.reaches(r, frame)).map(str::to_owned);
+            self.root = self.tf.root_of(frame).map(str::to_owned);
         }
         let root = self.root.clone()?;
         self.tf.lookup(&root, frame, stamp_s)

@@ -186,18 +186,7 @@ impl BagWriter {
         };
         self.write(2, stamp, &tf)?;
         let header = Header { stamp, frame_id: names::OPTICAL.to_owned() };
-        let (fx, fy, cx, cy) = (camera.fx, camera.fy, camera.cx, camera.cy);
-        let info = CameraInfo {
-            header: header.clone(),
-            height: camera.height,
-            width: camera.width,
-            distortion_model: "plumb_bob".to_owned(),
-            d: vec![0.0; 5],
-            k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
-            r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
-            ..CameraInfo::default()
-        };
+        let info = CameraInfo::pinhole(header.clone(), camera);
         self.write(1, stamp, &info)?;
         let image = Image::depth_16uc1(header, depth);
         self.write(0, stamp, &image)?;

@@ -61,6 +61,24 @@ pub struct Image {
     pub data: Vec<u8>,
 }
 
+impl CameraInfo {
+    /// The `plumb_bob` camera info of an undistorted pinhole camera (K, R and P filled in).
+    pub fn pinhole(header: Header, camera: &stairway_plugin::PinholeCamera) -> Self {
+        let (fx, fy, cx, cy) = (camera.fx, camera.fy, camera.cx, camera.cy);
+        Self {
+            header,
+            height: camera.height,
+            width: camera.width,
+            distortion_model: "plumb_bob".to_owned(),
+            d: vec![0.0; 5],
+            k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+            r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+            ..Self::default()
+        }
+    }
+}
+
 impl Image {
     /// A depth image as `16UC1` in millimetres, little-endian, unpadded.
     pub fn depth_16uc1(header: Header, depth: &stairway_plugin::DepthImage) -> Self {

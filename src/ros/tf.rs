@@ -128,6 +128,12 @@ impl TfBuffer {
         None
     }
 
+    /// The root a camera pose is looked up from: `map` if `frame`'s chain
+    /// reaches it, else `odom`; `None` while it reaches neither.
+    pub fn root_of(&self, frame: &str) -> Option<&'static str> {
+        ["map", "odom"].into_iter().find(|r| self.reaches(r, frame))
+    }
+
     /// Whether `frame`'s chain reaches `root` (at any time).
     pub fn reaches(&self, root: &str, frame: &str) -> bool {
         let mut at = frame.trim_start_matches('/').to_owned();
