@@ -9,7 +9,7 @@ use stairway::live::fleet::{FleetConfig, FleetService};
 use stairway::live::keys::Topics;
 use stairway::live::node::{Node, NodeOptions};
 use stairway::live::player::{play, PlayOptions};
-use stairway::live::session::ZenohArgs;
+use stairway::live::session::{TlsFiles, ZenohArgs};
 use stairway_costmap::RobotProfile;
 
 /// How to reach the other peers (shared by the Zenoh commands).
@@ -30,6 +30,33 @@ pub struct ZenohFlags {
     /// Zenoh mode: peer (default), client (through a router), or router.
     #[arg(long)]
     pub mode: Option<String>,
+    #[command(flatten)]
+    pub tls: TlsFlags,
+}
+
+/// Certificates for TLS endpoints (a build with `--features tls`).
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct TlsFlags {
+    /// PEM certificate of the fleet's certificate authority: TLS links (mutual) with peers it signed.
+    #[arg(long, value_name = "PEM", requires_all = ["tls_cert", "tls_key"])]
+    pub tls_ca: Option<PathBuf>,
+    /// PEM certificate of this session (its common name is the id the access rules know it by).
+    #[arg(long, value_name = "PEM", requires = "tls_ca")]
+    pub tls_cert: Option<PathBuf>,
+    /// PEM private key of this session.
+    #[arg(long, value_name = "PEM", requires = "tls_ca")]
+    pub tls_key: Option<PathBuf>,
+}
+
+impl TlsFlags {
+    fn files(&self) -> Option<TlsFiles> {
+        match (&self.tls_ca, &self.tls_cert, &self.tls_key) {
+            (Some(ca), Some(cert), Some(key)) => {
+                Some(TlsFiles { ca: ca.clone(), cert: cert.clone(), key: key.clone() })
+            }
+            _ => None,
+        }
+    }
 }
 
 impl ZenohFlags {
@@ -41,6 +68,7 @@ impl ZenohFlags {
             no_multicast: self.no_multicast,
             mode: self.mode.clone(),
             overrides: Vec::new(),
+            tls: self.tls.files(),
         }
     }
 }

@@ -69,6 +69,9 @@ pub struct RunArgs {
     /// With `--publish`: turn multicast scouting off.
     #[arg(long)]
     no_multicast: bool,
+    /// With `--publish`: certificates for `tls/` endpoints.
+    #[command(flatten)]
+    tls: crate::live_cmd::TlsFlags,
 }
 
 /// The profiles shipped in `maps/robots/`, built into the binary for runs outside the repository.
@@ -133,6 +136,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
             listen: args.listen.clone(),
             no_multicast: args.no_multicast,
             mode: None,
+            tls: args.tls.clone(),
         };
         return crate::live_cmd::publish(&args.input, &zenoh, args.rate, args.namespace.clone());
     }

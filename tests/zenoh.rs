@@ -13,7 +13,7 @@ use stairway::live::keys::topic_key;
 use stairway::live::node::{Node, NodeOptions};
 use stairway::live::player::{play, wait_for_match, PlayOptions};
 use stairway::live::schema::{FleetState, NodeState, Source};
-use stairway::live::session::ZenohArgs;
+use stairway::live::session::{ZenohArgs, TLS_BUILT_IN};
 use stairway::record;
 use stairway::ros::msgs::{self, types, CameraInfo, Header, Image, TfMessage, Time};
 use stairway::sim::{SimConfig, Simulation};
@@ -303,7 +303,12 @@ fn the_shipped_zenoh_configs_are_valid() {
         let path = entry.expect("entry").path();
         if path.extension().is_some_and(|x| x == "json5") {
             let args = ZenohArgs { config: Some(path.clone()), ..ZenohArgs::default() };
-            args.config().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            match args.config() {
+                Ok(_) => {}
+                // A TLS config in a build without the TLS transport: refused, saying so.
+                Err(e) if !TLS_BUILT_IN && e.to_string().contains("--features tls") => {}
+                Err(e) => panic!("{}: {e}", path.display()),
+            }
             seen += 1;
         }
     }
@@ -331,26 +336,17 @@ fn stairway_list(ids_and_x: &[(usize, f64)]) -> Vec<u8> {
     serde_json::to_vec(&list).expect("json")
 }
 
-#[test]
-fn only_signed_in_robots_write_and_only_their_own_keys() {
-    let port = free_port();
-    let router = ZenohArgs {
-        config: Some("maps/zenoh/secure-router.json5".into()),
-        listen: vec![endpoint(port)],
-        ..ZenohArgs::default()
-    }
-    .open()
-    .expect("secure router");
-    let sign_in = |user: &str, password: &str| {
-        ZenohArgs::loopback(&[], &[endpoint(port)]).with_mode("client").with_credentials(user, password).open()
-    };
-    let signed = |user: &str| sign_in(user, &format!("change-me-{user}")).expect("signed in");
-    let fleet = FleetService::start(signed("fleet"), FleetConfig::default()).expect("fleet");
+/// The fleet's access rules at work, whichever way sessions prove who they are:
+/// `sign_in(id)` opens the session of robot `id` (or the fleet merger, or a viewer).
+/// r1 writes its own stairways, forges r2's and the fleet's (the router drops both),
+/// and r2 still writes its own.
+fn each_robot_writes_only_its_own_keys(sign_in: impl Fn(&str) -> Session) {
+    let fleet = FleetService::start(sign_in("fleet"), FleetConfig::default()).expect("fleet");
 
     // A viewer sees every put that the router lets through, in the order r1 sent them.
-    let viewer = signed("viewer");
+    let viewer = sign_in("viewer");
     let seen = viewer.declare_subscriber("stairway/**").wait().expect("subscriber");
-    let r1 = signed("r1");
+    let r1 = sign_in("r1");
     let put = |key: &str, bytes: Vec<u8>| {
         let p = r1.declare_publisher(key.to_owned()).wait().expect("publisher");
         assert!(wait_for_match(&p, Duration::from_secs(10)), "{key}: no subscriber matched");
@@ -386,11 +382,8 @@ fn only_signed_in_robots_write_and_only_their_own_keys() {
     assert_eq!(state.robots.keys().collect::<Vec<_>>(), ["r1"]);
     assert!(state.stairways.iter().all(|s| s.robots.iter().all(|c| c.robot_id == "r1")));
 
-    // No credentials, or a wrong password: no session at all.
-    assert!(ZenohArgs::loopback(&[], &[endpoint(port)]).with_mode("client").open().is_err());
-    assert!(sign_in("r2", "guess").is_err());
-    // r2, signed in, still writes its own.
-    let r2 = signed("r2");
+    // r2 still writes its own.
+    let r2 = sign_in("r2");
     let p = r2.declare_publisher("stairway/r2/stairways").wait().expect("publisher");
     assert!(wait_for_match(&p, Duration::from_secs(10)));
     p.put(stairway_list(&[(0, 45.0)])).wait().expect("put");
@@ -399,9 +392,103 @@ fn only_signed_in_robots_write_and_only_their_own_keys() {
     assert_eq!(fleet.state().stairways.len(), 3);
     drop(p);
     fleet.shutdown().expect("shutdown");
-    for s in [viewer, r1, r2, router] {
+    for s in [viewer, r1, r2] {
         s.close().wait().expect("close");
     }
+}
+
+#[test]
+fn only_signed_in_robots_write_and_only_their_own_keys() {
+    let port = free_port();
+    let router = ZenohArgs {
+        config: Some("maps/zenoh/secure-router.json5".into()),
+        listen: vec![endpoint(port)],
+        ..ZenohArgs::default()
+    }
+    .open()
+    .expect("secure router");
+    let sign_in = |user: &str, password: &str| {
+        ZenohArgs::loopback(&[], &[endpoint(port)]).with_mode("client").with_credentials(user, password).open()
+    };
+    each_robot_writes_only_its_own_keys(|user| sign_in(user, &format!("change-me-{user}")).expect("signed in"));
+    // No credentials, or a wrong password: no session at all.
+    assert!(ZenohArgs::loopback(&[], &[endpoint(port)]).with_mode("client").open().is_err());
+    assert!(sign_in("r2", "guess").is_err());
+    router.close().wait().expect("close");
+}
+
+/// Certificates made by the shipped script: a fleet CA with `ids`, in a fresh folder.
+#[cfg(feature = "tls")]
+fn certificates(name: &str, ids: &[&str]) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("stairway-certs-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = std::process::Command::new("maps/zenoh/make-certs.sh")
+        .arg(&dir)
+        .arg("localhost")
+        .args(ids)
+        .output()
+        .expect("run maps/zenoh/make-certs.sh (needs openssl)");
+    assert!(out.status.success(), "make-certs.sh: {}", String::from_utf8_lossy(&out.stderr));
+    dir
+}
+
+#[cfg(feature = "tls")]
+#[test]
+fn over_mutual_tls_only_robots_certified_by_the_fleet_ca_connect_and_write_their_own_keys() {
+    use stairway::live::session::TlsFiles;
+    let certs = certificates("fleet", &["r1", "r2", "fleet", "viewer"]);
+    // A stranger with its own CA, which even calls its certificate r1.
+    let rogue = certificates("rogue", &["r1"]);
+    let files = |dir: &Path, id: &str| TlsFiles {
+        ca: dir.join("ca.pem"),
+        cert: dir.join(format!("{id}.pem")),
+        key: dir.join(format!("{id}.key")),
+    };
+    let port = free_port();
+    let tls = format!("tls/127.0.0.1:{port}");
+    let router = ZenohArgs {
+        config: Some("maps/zenoh/tls-router.json5".into()),
+        listen: vec![tls.clone()],
+        tls: Some(files(&certs, "router")),
+        ..ZenohArgs::default()
+    }
+    .open()
+    .expect("TLS router");
+    let connect = |tls_files: Option<TlsFiles>| {
+        let args = ZenohArgs::loopback(&[], std::slice::from_ref(&tls)).with_mode("client");
+        match tls_files {
+            Some(f) => args.with_tls(f),
+            None => args,
+        }
+        .open()
+    };
+    each_robot_writes_only_its_own_keys(|id| connect(Some(files(&certs, id))).expect("certified session"));
+
+    // The stranger's r1, signed by another CA: no session.
+    assert!(connect(Some(files(&rogue, "r1"))).is_err(), "a certificate of another CA was accepted");
+    // A real r1 certificate, but trusting only the stranger's CA: it refuses the router.
+    let mistrusting = TlsFiles { ca: rogue.join("ca.pem"), ..files(&certs, "r1") };
+    assert!(connect(Some(mistrusting)).is_err(), "the client accepted a router its CA did not sign");
+    // No certificate at all: the router asks for one (mutual TLS), so no session.
+    let no_cert =
+        ZenohArgs::loopback(&[], std::slice::from_ref(&tls)).with_mode("client").open().map(|s| s.close().wait());
+    assert!(no_cert.is_err(), "a TLS client without a certificate got a session");
+    // Plain TCP to the TLS port: no session either.
+    assert!(client_of(&endpoint(port)).is_err());
+    // A file that is not a certificate: an error naming it, before any connection.
+    let bogus = certs.join("r1.key.txt");
+    std::fs::write(&bogus, "not a certificate").expect("write");
+    let e = connect(Some(TlsFiles { cert: bogus.clone(), ..files(&certs, "r1") })).expect_err("refused");
+    assert!(e.to_string().contains(&bogus.display().to_string()), "{e}");
+    router.close().wait().expect("close");
+    let _ = std::fs::remove_dir_all(certs);
+    let _ = std::fs::remove_dir_all(rogue);
+}
+
+/// A client session to `endpoint`, or why there is none.
+#[cfg(feature = "tls")]
+fn client_of(endpoint: &str) -> anyhow::Result<Session> {
+    ZenohArgs::loopback(&[], &[endpoint.to_owned()]).with_mode("client").open()
 }
 
 /// A peer session connected to `port`, retried while the node there starts.

@@ -20,7 +20,25 @@ pub struct ZenohArgs {
     /// Further settings, `(key, JSON5 value)`, applied last
     /// (`("transport/auth/usrpwd/user", "\"r1\"")`).
     pub overrides: Vec<(String, String)>,
+    /// Certificates for TLS links (`tls/HOST:PORT` endpoints); needs a build with `--features tls`.
+    pub tls: Option<TlsFiles>,
 }
+
+/// The PEM files of a TLS link. Each is used both when listening and when connecting,
+/// and the peer at the other end must show a certificate signed by `ca` too (mutual TLS),
+/// so that access control rules can name robots by their certificate's common name.
+#[derive(Clone, Debug)]
+pub struct TlsFiles {
+    /// The certificate authority that signed every certificate of the fleet.
+    pub ca: PathBuf,
+    /// This session's certificate (its common name is its robot id in the access rules).
+    pub cert: PathBuf,
+    /// This session's private key.
+    pub key: PathBuf,
+}
+
+/// Whether this build carries Zenoh's TLS transport (`--features tls`).
+pub const TLS_BUILT_IN: bool = cfg!(feature = "tls");
 
 impl ZenohArgs {
     /// Peers that meet only on loopback: listen on `listen`, connect to `connect`, no multicast.
@@ -32,7 +50,14 @@ impl ZenohArgs {
             no_multicast: true,
             mode: None,
             overrides: Vec::new(),
+            tls: None,
         }
+    }
+
+    /// The same, with TLS certificates.
+    pub fn with_tls(mut self, tls: TlsFiles) -> Self {
+        self.tls = Some(tls);
+        self
     }
 
     /// The same, signing in as `user` with `password` (Zenoh's user/password authentication).
@@ -75,8 +100,35 @@ impl ZenohArgs {
         if self.no_multicast {
             set(&mut config, "scouting/multicast/enabled", "false".into())?;
         }
+        if let Some(tls) = &self.tls {
+            for (what, path) in [("CA certificate", &tls.ca), ("certificate", &tls.cert), ("private key", &tls.key)] {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("TLS {what} {}: cannot read it", path.display()))?;
+                if !text.contains("-----BEGIN ") {
+                    return Err(anyhow!("TLS {what} {}: not a PEM file", path.display()));
+                }
+            }
+            let quoted = |p: &PathBuf| serde_json::to_string(&p.display().to_string());
+            set(&mut config, "transport/link/tls/root_ca_certificate", quoted(&tls.ca)?)?;
+            set(&mut config, "transport/link/tls/listen_certificate", quoted(&tls.cert)?)?;
+            set(&mut config, "transport/link/tls/listen_private_key", quoted(&tls.key)?)?;
+            set(&mut config, "transport/link/tls/connect_certificate", quoted(&tls.cert)?)?;
+            set(&mut config, "transport/link/tls/connect_private_key", quoted(&tls.key)?)?;
+            set(&mut config, "transport/link/tls/enable_mtls", "true".into())?;
+        }
         for (key, value) in &self.overrides {
             set(&mut config, key, value.clone())?;
+        }
+        if !TLS_BUILT_IN {
+            for key in ["connect/endpoints", "listen/endpoints"] {
+                let endpoints = config.get_json(key).unwrap_or_default();
+                if endpoints.contains("\"tls/") {
+                    return Err(anyhow!(
+                        "{}: a tls/ endpoint, but this build has no TLS transport (build with `--features tls`)",
+                        self.describe()
+                    ));
+                }
+            }
         }
         Ok(config)
     }
