@@ -6,6 +6,9 @@
 //! then replays for ever; the run exits non-zero if any was found.
 //!
 //! Run: `cargo run --release --example fuzz -- [--seconds 20] [TARGET ...]`
+//!
+//! `--write-seeds DIR` writes each target's seeds to `DIR/TARGET/` first, as the
+//! starting corpus of the coverage-guided fuzzer (`fuzz/`, `.ci/fuzz`).
 
 use std::time::{Duration, Instant};
 
@@ -17,10 +20,13 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut seconds = 20.0;
     let mut targets: Vec<String> = Vec::new();
+    let mut seed_dir: Option<std::path::PathBuf> = None;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         if a == "--seconds" {
             seconds = it.next().ok_or_else(|| anyhow::anyhow!("--seconds needs a number"))?.parse()?;
+        } else if a == "--write-seeds" {
+            seed_dir = Some(it.next().ok_or_else(|| anyhow::anyhow!("--write-seeds needs a folder"))?.into());
         } else if TARGETS.contains(&a.as_str()) {
             targets.push(a.clone());
         } else {
@@ -29,6 +35,17 @@ fn main() -> anyhow::Result<()> {
     }
     if targets.is_empty() {
         targets = TARGETS.iter().map(|t| (*t).to_owned()).collect();
+    }
+    if let Some(dir) = &seed_dir {
+        for target in &targets {
+            let folder = dir.join(target);
+            std::fs::create_dir_all(&folder)?;
+            let all = seeds(target);
+            for (i, seed) in all.iter().enumerate() {
+                std::fs::write(folder.join(format!("seed-{i}")), seed)?;
+            }
+            println!("{target:>16}: {} seeds in {}", all.len(), folder.display());
+        }
     }
     std::panic::set_hook(Box::new(|_| {}));
     let crashes_dir = std::path::Path::new("tests/fixtures/fuzz-crashes");

@@ -1,10 +1,12 @@
 //! Fuzz targets: every decoder and parser that takes outside bytes, each
 //! a function that must return (with an error or not) and never panic,
-//! with valid seed inputs and a mutator. `cargo fuzz` needs a nightly
-//! toolchain the CI machine does not have, so the driver is
-//! `examples/fuzz.rs` (coverage-blind mutation of the seeds, on stable,
-//! for a bounded time) and `tests/fuzz.rs` replays every crash kept in
-//! `tests/fixtures/fuzz-crashes/` and runs each target on random bytes.
+//! with valid seed inputs and a mutator. Two drivers run them: `fuzz/`
+//! (cargo fuzz, coverage-guided libFuzzer, on the stable toolchain with no
+//! sanitizer; `.ci/fuzz` runs every target for a bounded time) and
+//! `examples/fuzz.rs` (coverage-blind mutation of the seeds under
+//! `catch_unwind`, which needs nothing installed). `tests/fuzz.rs` replays
+//! every input kept in `tests/fixtures/fuzz-crashes/` and runs each target
+//! on random and mutated bytes.
 
 use std::io::Write;
 use std::path::Path;
@@ -90,12 +92,21 @@ pub fn run(target: &str, bytes: &[u8]) {
                 map.update("b", list, 2.0);
                 let _ = map.stairways();
             }
-            let _ = crate::live::node::parse_fleet(bytes, &config);
+            let _ = crate::live::fleet::parse_fleet(bytes, &config);
             let _ = serde_json::from_slice::<crate::live::schema::NodeState>(bytes);
         }
         "snapshot" => {
-            if let Ok(stored) = crate::live::snapshot::parse(bytes) {
-                let _ = StairwayMapper::restore(MapperConfig::default(), stored.mapper);
+            // As given (the checksum rejects almost every mutant), and with its checksum
+            // made right, so that mutations reach the lengths, the CBOR and the restore.
+            let mut fixed = bytes.to_vec();
+            if let Some(n) = fixed.len().checked_sub(8) {
+                let sum = crate::live::snapshot::fnv1a(&fixed[..n]);
+                fixed[n..].copy_from_slice(&sum.to_le_bytes());
+            }
+            for input in [bytes, &fixed[..]] {
+                if let Ok(stored) = crate::live::snapshot::parse(input) {
+                    let _ = StairwayMapper::restore(MapperConfig::default(), stored.mapper);
+                }
             }
         }
         _ => {}

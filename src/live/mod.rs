@@ -12,11 +12,18 @@
 //! of a multi-robot SLAM, or one prior map every robot localises in):
 //! stairways are merged by where they are, with no frame alignment.
 
+//! The parts that touch the network (the node, the player, the session,
+//! the fleet's service) need the `zenoh` feature (on by default); the
+//! schemas, the fleet's fusion, the snapshots and the ROS messages out do not.
+
 pub mod fleet;
 pub mod keys;
+#[cfg(feature = "zenoh")]
 pub mod node;
+#[cfg(feature = "zenoh")]
 pub mod player;
 pub mod ros_out;
 pub mod schema;
+#[cfg(feature = "zenoh")]
 pub mod session;
 pub mod snapshot;

@@ -22,7 +22,7 @@ use zenoh::query::Queryable;
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
-use super::fleet::{distance, FleetConfig};
+use super::fleet::{distance, parse_fleet, FleetConfig};
 use super::keys::{robot_key, topic_key, valid_id, Topics, FLEET};
 use super::ros_out::{costmap_msg, map_msg, markers};
 use super::schema::{FleetStairway, Latency, NodeState, Source, StairwayReport, Status, VerdictEntry, Verdicts};
@@ -271,6 +271,10 @@ impl Node {
                 .wait()
                 .map_err(z)?,
         );
+        let restored = mapper.stairways().len();
+        let mut worker = Worker::new(session.clone(), options.clone(), mapper, shared.clone())?;
+        // The state exists before the queryable that answers it.
+        worker.refresh();
         let s = shared.clone();
         let state_key = robot_key(&options.robot_id, "state");
         let reply_key = state_key.clone();
@@ -278,15 +282,18 @@ impl Node {
             .declare_queryable(&state_key)
             .callback(move |query| {
                 let state = s.state.lock().map(|g| g.clone()).unwrap_or_default();
-                if let Err(e) = query.reply(&reply_key, state.as_slice()).wait() {
+                let replied = if state.is_empty() {
+                    query.reply_err("no state yet").wait()
+                } else {
+                    query.reply(&reply_key, state.as_slice()).wait()
+                };
+                if let Err(e) = replied {
                     tracing::warn!("{reply_key}: reply failed: {e}");
                 }
             })
             .wait()
             .map_err(z)?;
 
-        let restored = mapper.stairways().len();
-        let worker = Worker::new(session.clone(), options.clone(), mapper, shared.clone())?;
         let robot_id = options.robot_id.clone();
         let worker =
             std::thread::Builder::new().name(format!("stairway-node-{robot_id}")).spawn(move || worker.run())?;
@@ -805,16 +812,4 @@ fn entry(stairway: usize, source: Source, p: &Portal, v: &stairway_costmap::Verd
         probability: v.probability,
         cost: v.cost,
     }
-}
-
-/// The fleet's stairway array, checked as the fleet checks robots' arrays.
-pub fn parse_fleet(bytes: &[u8], config: &FleetConfig) -> Result<Vec<FleetStairway>, String> {
-    if bytes.len() > config.max_payload_bytes {
-        return Err(format!("fleet stairways: {} bytes, over the limit of {}", bytes.len(), config.max_payload_bytes));
-    }
-    let list: Vec<FleetStairway> = serde_json::from_slice(bytes).map_err(|e| format!("fleet stairways: {e}"))?;
-    if let Some(p) = list.iter().find_map(|f| f.model.problem()) {
-        return Err(format!("fleet stairways: {p}"));
-    }
-    Ok(list)
 }

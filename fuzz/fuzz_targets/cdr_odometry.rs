@@ -1,0 +1,4 @@
+//! `stairway::fuzz::run("cdr_odometry", ..)` under libFuzzer.
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| stairway::fuzz::run("cdr_odometry", data));
