@@ -61,7 +61,7 @@ fn stairway_run(input: &Path, out: &Path) -> (bool, String) {
 }
 
 #[test]
-fn a_cut_or_corrupt_file_keeps_what_was_read_and_fails_naming_the_file() {
+fn a_cut_or_corrupt_file_keeps_what_was_readable_and_fails_naming_the_file_and_the_loss() {
     let (b, sim) = sim(90);
     let dir = temp("cut");
     write_rosbag(&sim, &b, &dir, &mut |_, _| {}).unwrap();
@@ -79,6 +79,12 @@ fn a_cut_or_corrupt_file_keeps_what_was_read_and_fails_naming_the_file() {
             b[mid..mid + 4096].iter_mut().for_each(|x| *x = !*x);
             b
         }),
+        // The first chunk, which holds the schemas and channels: the summary has them too.
+        ("corrupt-first", {
+            let mut b = bytes.clone();
+            b[200..200 + 4096].iter_mut().for_each(|x| *x = !*x);
+            b
+        }),
     ] {
         let file = temp(name).with_extension("mcap");
         std::fs::write(&file, &broken).unwrap();
@@ -92,7 +98,14 @@ fn a_cut_or_corrupt_file_keeps_what_was_read_and_fails_naming_the_file() {
         let report: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
         let frames = report["frames"].as_u64().unwrap();
-        assert!(frames > 20 && frames < 90, "{name}: {frames} frames read before the damage");
+        if name == "cut" {
+            assert!(frames > 20 && frames < 90, "{name}: {frames} frames read before the cut");
+        } else {
+            // 4 KiB of damage spoil at most two chunks: reading goes on at the next chunk the
+            // file's summary lists, and says how many messages were lost.
+            assert!((85..90).contains(&frames), "{name}: {frames} frames read around the damage");
+            assert!(stderr.contains("read on from the chunk at byte") && stderr.contains("messages lost"), "{stderr}");
+        }
         let _ = std::fs::remove_file(&file);
         let _ = std::fs::remove_dir_all(&out);
     }

@@ -62,6 +62,16 @@ pub enum BagError {
         /// Depth frames read before it.
         frames: usize,
     },
+    /// Parts of the MCAP data are corrupt; reading went on at the next chunk after each.
+    #[error("{path}: {what}; {frames} depth frames were read")]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// Each damage, where reading went on, and the messages lost.
+        what: String,
+        /// Depth frames read in all.
+        frames: usize,
+    },
     /// The topics cannot be told apart.
     #[error("{path}: {message}")]
     Topics {
@@ -120,10 +130,86 @@ pub struct McapMessages {
     current: Option<(PathBuf, File, LinearReader, u64)>,
     schemas: HashMap<u16, String>,
     channels: HashMap<u16, ChannelInfo>,
-    /// The first fatal error (a corrupt or cut file).
+    /// The current file's summary section, when it has a readable one.
+    summary: Option<FileSummary>,
+    /// Where the current file's last record ended, and whether bytes were read since.
+    last_record_end: u64,
+    read_since_record: bool,
+    /// Where reading last went on after damage in the current file.
+    resumed_at: Option<u64>,
+    /// The current file's damages, and its messages read.
+    damages: Vec<String>,
+    file_messages: u64,
+    /// The first fatal error (a corrupt or cut file), or the damages read past.
     pub error: Option<BagError>,
     /// Messages read.
     pub messages: usize,
+}
+
+/// What an MCAP file's summary section says: where its chunks start, how many
+/// messages it holds. Its schemas and channels go straight to the reader's maps,
+/// so that messages after a corrupt chunk that held their channel still count.
+#[derive(Debug, Default)]
+struct FileSummary {
+    chunk_starts: Vec<u64>,
+    messages: Option<u64>,
+}
+
+/// The footer's length with the closing magic: opcode, length, two offsets, CRC, magic.
+const FOOTER_BYTES: u64 = 1 + 8 + 8 + 8 + 4 + 8;
+/// The longest summary section read \[bytes\].
+const MAX_SUMMARY_BYTES: u64 = 64 << 20;
+
+/// Reads `file`'s summary section (from the footer), or `None` when it has no readable one
+/// (a cut file). Leaves the file's position anywhere.
+fn read_summary(
+    file: &mut File,
+    schemas: &mut HashMap<u16, String>,
+    channels: &mut HashMap<u16, ChannelInfo>,
+) -> Option<FileSummary> {
+    use std::io::{Seek, SeekFrom};
+    let len = file.metadata().ok()?.len();
+    let footer_at = len.checked_sub(FOOTER_BYTES)?;
+    let mut tail = [0u8; FOOTER_BYTES as usize];
+    file.seek(SeekFrom::Start(footer_at)).ok()?;
+    file.read_exact(&mut tail).ok()?;
+    if tail[0] != 0x02 || &tail[29..] != mcap::MAGIC {
+        return None;
+    }
+    let start = u64::from_le_bytes(tail[9..17].try_into().ok()?);
+    if start == 0 || start >= footer_at || footer_at - start > MAX_SUMMARY_BYTES {
+        return None;
+    }
+    let mut section = vec![0u8; (footer_at - start) as usize];
+    file.seek(SeekFrom::Start(start)).ok()?;
+    file.read_exact(&mut section).ok()?;
+    let mut summary = FileSummary::default();
+    let mut at = 0usize;
+    while at + 9 <= section.len() {
+        let opcode = section[at];
+        let n = u64::from_le_bytes(section[at + 1..at + 9].try_into().ok()?);
+        let body = usize::try_from(n).ok().and_then(|n| section.get(at + 9..(at + 9).checked_add(n)?))?;
+        match mcap::parse_record(opcode, body) {
+            Ok(Record::Schema { header, .. }) => {
+                schemas.entry(header.id).or_insert(header.name);
+            }
+            Ok(Record::Channel(c)) => {
+                let type_name = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                channels.entry(c.id).or_insert(ChannelInfo {
+                    topic: c.topic,
+                    type_name,
+                    cdr: c.message_encoding == "cdr",
+                });
+            }
+            Ok(Record::ChunkIndex(c)) => summary.chunk_starts.push(c.chunk_start_offset),
+            Ok(Record::Statistics(st)) => summary.messages = Some(st.message_count),
+            Ok(_) => {}
+            Err(_) => return None,
+        }
+        at += 9 + body.len();
+    }
+    summary.chunk_starts.sort_unstable();
+    Some(summary)
 }
 
 impl McapMessages {
@@ -134,6 +220,12 @@ impl McapMessages {
             current: None,
             schemas: HashMap::new(),
             channels: HashMap::new(),
+            summary: None,
+            last_record_end: 0,
+            read_since_record: false,
+            resumed_at: None,
+            damages: Vec::new(),
+            file_messages: 0,
             error: None,
             messages: 0,
         })
@@ -164,7 +256,17 @@ impl McapMessages {
                 let options = mcap::sans_io::linear_reader::LinearReaderOptions::default()
                     .with_record_length_limit(MAX_RECORD_BYTES);
                 match File::open(&path) {
-                    Ok(f) => self.current = Some((path, f, LinearReader::new_with_options(options), 0)),
+                    Ok(mut f) => {
+                        self.summary = read_summary(&mut f, &mut self.schemas, &mut self.channels);
+                        if let Err(e) = std::io::Seek::rewind(&mut f) {
+                            self.error = Some(BagError::Open { path, message: e.to_string() });
+                            return None;
+                        }
+                        (self.last_record_end, self.read_since_record, self.resumed_at) = (0, false, None);
+                        self.damages.clear();
+                        self.file_messages = 0;
+                        self.current = Some((path, f, LinearReader::new_with_options(options), 0));
+                    }
                     Err(e) => {
                         self.error = Some(BagError::Open { path, message: e.to_string() });
                         return None;
@@ -173,7 +275,11 @@ impl McapMessages {
             }
             let (path, file, reader, offset) = self.current.as_mut()?;
             let Some(event) = reader.next_event() else {
+                let path = path.clone();
                 self.current = None;
+                if self.end_of_file(path) {
+                    return None;
+                }
                 continue;
             };
             let record = match event {
@@ -187,7 +293,9 @@ impl McapMessages {
                     let (path, offset) = (path.clone(), *offset);
                     let message =
                         format!("a record asks for {n} bytes, more than the file holds or {MAX_RECORD_BYTES}");
-                    self.fail(path, offset, message);
+                    if self.fail(path, offset, message) {
+                        continue;
+                    }
                     return None;
                 }
                 Ok(LinearReadEvent::ReadRequest(n)) => {
@@ -195,16 +303,20 @@ impl McapMessages {
                         Ok(k) => {
                             reader.notify_read(k);
                             *offset += k as u64;
+                            self.read_since_record = true;
                         }
                         Err(e) => {
                             let (path, offset) = (path.clone(), *offset);
-                            self.fail(path, offset, e.to_string());
+                            if self.fail(path, offset, e.to_string()) {
+                                continue;
+                            }
                             return None;
                         }
                     }
                     continue;
                 }
                 Ok(LinearReadEvent::Record { opcode, data }) => {
+                    (self.last_record_end, self.read_since_record) = (*offset, false);
                     mcap::parse_record(opcode, data).map(|r| r.into_owned())
                 }
                 Err(e) => Err(e),
@@ -223,6 +335,7 @@ impl McapMessages {
                         continue;
                     };
                     self.messages += 1;
+                    self.file_messages += 1;
                     return Some(RawMessage {
                         channel: channel.clone(),
                         log_time_ns: header.log_time,
@@ -232,16 +345,72 @@ impl McapMessages {
                 Ok(_) => {}
                 Err(e) => {
                     let (path, offset) = (path.clone(), *offset);
-                    self.fail(path, offset, e.to_string());
+                    if self.fail(path, offset, e.to_string()) {
+                        continue;
+                    }
                     return None;
                 }
             }
         }
     }
 
-    fn fail(&mut self, path: PathBuf, offset: u64, message: String) {
-        self.stop();
-        self.error = Some(BagError::Corrupt { path, offset, message, frames: 0 });
+    /// Damage at byte `offset` of `path`: goes on at the next chunk the file's summary lists
+    /// (true), or stops reading (false, the error kept).
+    fn fail(&mut self, path: PathBuf, offset: u64, message: String) -> bool {
+        // The failing record starts where the last one ended, unless the failure is inside the
+        // chunk last read (no bytes read since its records came out): then it ends at `offset`.
+        let from = if self.read_since_record { self.last_record_end } else { offset };
+        let next = self.summary.as_ref().and_then(|s| {
+            s.chunk_starts.iter().copied().find(|&c| {
+                (c > from || (c == from && !self.read_since_record)) && self.resumed_at.is_none_or(|r| c > r)
+            })
+        });
+        let resumed = next.and_then(|at| {
+            use std::io::{Seek, SeekFrom};
+            let (_, file, reader, offset) = self.current.as_mut()?;
+            file.seek(SeekFrom::Start(at)).ok()?;
+            let options = mcap::sans_io::linear_reader::LinearReaderOptions::default()
+                .with_record_length_limit(MAX_RECORD_BYTES)
+                .with_skip_start_magic(true);
+            *reader = LinearReader::new_with_options(options);
+            *offset = at;
+            Some(at)
+        });
+        match resumed {
+            Some(at) => {
+                tracing::warn!("{}: corrupt after byte {offset} ({message}); reading on at byte {at}", path.display());
+                self.damages
+                    .push(format!("corrupt after byte {offset} ({message}), read on from the chunk at byte {at}"));
+                (self.resumed_at, self.last_record_end, self.read_since_record) = (Some(at), at, false);
+                true
+            }
+            None if self.damages.is_empty() => {
+                self.stop();
+                self.error = Some(BagError::Corrupt { path, offset, message, frames: 0 });
+                false
+            }
+            None => {
+                self.damages.push(format!("corrupt after byte {offset} ({message}), no chunk after it"));
+                self.end_of_file(path);
+                self.stop();
+                false
+            }
+        }
+    }
+
+    /// The end of `path` (its reader done): turns its damages into the error. True when
+    /// reading must stop.
+    fn end_of_file(&mut self, path: PathBuf) -> bool {
+        if self.damages.is_empty() || self.error.is_some() {
+            return false;
+        }
+        let lost = match self.summary.as_ref().and_then(|s| s.messages) {
+            Some(all) => format!("{} of its {all} messages lost", all.saturating_sub(self.file_messages)),
+            None => "an unknown number of messages lost".into(),
+        };
+        let what = format!("{}; {lost}", self.damages.join("; "));
+        self.error = Some(BagError::Damaged { path, what, frames: 0 });
+        false
     }
 }
 
@@ -309,7 +478,7 @@ impl BagFrames {
             }
             None => {
                 if let Some(mut e) = self.messages.error.take() {
-                    if let BagError::Corrupt { frames, .. } = &mut e {
+                    if let BagError::Corrupt { frames, .. } | BagError::Damaged { frames, .. } = &mut e {
                         *frames = self.frames_read;
                     }
                     self.error.get_or_insert(e);
