@@ -91,6 +91,10 @@ struct SimArgs {
     /// Keep at most this many frames.
     #[arg(long)]
     frames: Option<usize>,
+    /// With rosbag2 output: drive the route this many times one after the other (each lap
+    /// with its own noise, stamps increasing), for a long recording.
+    #[arg(long, default_value_t = 1)]
+    laps: usize,
     /// Floor to sweep.
     #[arg(long)]
     floor: Option<String>,
@@ -173,9 +177,14 @@ fn sim(args: &SimArgs) -> Result<()> {
     if args.format == SimFormat::Both {
         simulate(&building, config.clone(), &args.out)?;
     }
-    let sim = Simulation::new(&building, config).with_context(|| format!("simulating {}", building.name))?;
-    let bar = ProgressBar::new(sim.len() as u64);
-    let frames = record::write_rosbag(&sim, &building, &bag_dir, &mut |done, _| bar.set_position(done as u64))
+    if args.laps == 0 {
+        anyhow::bail!("--laps 0: give at least one lap");
+    }
+    let laps: Vec<SimConfig> =
+        (0..args.laps as u64).map(|lap| SimConfig { seed: config.seed.wrapping_add(lap), ..config.clone() }).collect();
+    let sims = Simulation::sequence(&building, laps).with_context(|| format!("simulating {}", building.name))?;
+    let bar = ProgressBar::new(sims.iter().map(Simulation::len).sum::<usize>() as u64);
+    let frames = record::write_rosbag_laps(&sims, &building, &bag_dir, &mut |done, _| bar.set_position(done as u64))
         .map_err(|e| anyhow::anyhow!("{}: {e}", bag_dir.display()))?;
     bar.finish_and_clear();
     println!("wrote a rosbag2 folder of {frames} frames (MCAP, CDR) -> {}", bag_dir.display());

@@ -107,26 +107,44 @@ pub fn write_rosbag(
     dir: &Path,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<usize, Box<dyn std::error::Error + Send + Sync>> {
-    let camera = sim.config().camera;
+    write_rosbag_laps(std::slice::from_ref(sim), building, dir, progress)
+}
+
+/// The same for recordings made one after the other ([`Simulation::sequence`]), into one
+/// folder: a long recording (soak runs, memory). The truth is the first one's; each starts
+/// where the robot was put back, a jump that `stairway run` skips one frame for (`pose_jump`).
+pub fn write_rosbag_laps(
+    sims: &[Simulation],
+    building: &Building,
+    dir: &Path,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<usize, Box<dyn std::error::Error + Send + Sync>> {
+    let Some(first) = sims.first() else {
+        return Err("no recording to write".into());
+    };
     let mut writer = crate::ros::bag_writer::BagWriter::create(dir)?;
     let mut scratch = SimScratch::default();
-    let (true_base, odom_base) = sim.base_poses();
+    let total: usize = sims.iter().map(Simulation::len).sum();
     let mut written = 0;
-    for index in 0..sim.len() {
-        let Some(frame) = sim.frame(index, &mut scratch) else {
-            break;
-        };
-        if index == 0 {
-            writer.write_static(frame.stamp_s, &sim.base_from_camera())?;
+    for sim in sims {
+        let camera = sim.config().camera;
+        let (true_base, odom_base) = sim.base_poses();
+        for index in 0..sim.len() {
+            let Some(frame) = sim.frame(index, &mut scratch) else {
+                break;
+            };
+            if written == 0 {
+                writer.write_static(frame.stamp_s, &sim.base_from_camera())?;
+            }
+            let odom_from_base = odom_base[index].isometry();
+            let map_from_odom = true_base[index].isometry() * odom_from_base.inverse();
+            writer.write_frame(frame.stamp_s, &frame.depth, &camera, &map_from_odom, &odom_from_base)?;
+            written += 1;
+            progress(written, total);
         }
-        let odom_from_base = odom_base[index].isometry();
-        let map_from_odom = true_base[index].isometry() * odom_from_base.inverse();
-        writer.write_frame(frame.stamp_s, &frame.depth, &camera, &map_from_odom, &odom_from_base)?;
-        written += 1;
-        progress(index + 1, sim.len());
     }
     writer.finish()?;
-    let truth = TruthFile::of(sim, building, written);
+    let truth = TruthFile::of(first, building, written);
     std::fs::write(dir.join("truth.json"), serde_json::to_string_pretty(&truth)? + "\n")?;
     Ok(written)
 }

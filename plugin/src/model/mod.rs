@@ -464,8 +464,13 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
     let local: Vec<[f64; 3]> = points.iter().map(|p| [p.coords.dot(&ascent), p.z, p.coords.dot(&across)]).collect();
     // Support: a fraction of a full-width edge, from the points' own extent across.
     let mut t: Vec<f64> = local.iter().map(|p| p[2]).collect();
-    t.sort_by(f64::total_cmp);
-    let rough_width = if t.is_empty() { 0.0 } else { t[(t.len() - 1) * 98 / 100] - t[(t.len() - 1) * 2 / 100] };
+    let rough_width = if t.is_empty() {
+        0.0
+    } else {
+        let n = t.len() - 1;
+        let (low, high) = steps::order_statistics(&mut t, n * 2 / 100, n * 98 / 100);
+        high - low
+    };
     let min_support = (config.edge_support_width_fraction * rough_width / config.voxel_m)
         .max(config.edge_support_aggregate_fraction * points.len() as f64)
         .max(5.0) as usize;

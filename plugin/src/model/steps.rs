@@ -71,12 +71,21 @@ pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize) -> Ve
         let s = members.iter().map(|&i| points[i][0]).sum::<f64>() / m;
         let z = members.iter().map(|&i| points[i][1]).sum::<f64>() / m;
         let mut t: Vec<f64> = members.iter().map(|&i| points[i][2]).collect();
-        t.sort_by(f64::total_cmp);
-        let at = |q: f64| t[((t.len() - 1) as f64 * q).round() as usize];
-        out.push(EdgeCluster { s, z, t_range: (at(0.02), at(0.98)), support: members.len() });
+        let rank = |q: f64| ((t.len() - 1) as f64 * q).round() as usize;
+        let (lo, hi) = (rank(0.02), rank(0.98));
+        let t_range = order_statistics(&mut t, lo, hi);
+        out.push(EdgeCluster { s, z, t_range, support: members.len() });
     }
     out.sort_by(|a, b| a.z.total_cmp(&b.z));
     out
+}
+
+/// The `lo`-th and `hi`-th smallest of `values` (`lo <= hi < values.len()`), as a sort would
+/// place them, in linear time; `values` is reordered.
+pub fn order_statistics(values: &mut [f64], lo: usize, hi: usize) -> (f64, f64) {
+    let (below, &mut high, _) = values.select_nth_unstable_by(hi, f64::total_cmp);
+    let low = if lo < hi { *below.select_nth_unstable_by(lo, f64::total_cmp).1 } else { high };
+    (low, high)
 }
 
 /// The paper's estimate: mean differences of adjacent edges sorted by height.
@@ -226,6 +235,22 @@ mod tests {
                 [0.3 + n as f64 * d + noise.sample(&mut rng), 0.2 + n as f64 * h + noise.sample(&mut rng), t]
             })
             .collect()
+    }
+
+    #[test]
+    fn order_statistics_are_what_a_sort_gives() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        for n in [1usize, 2, 3, 10, 101, 1000] {
+            // Ties included: values on a coarse grid.
+            let v: Vec<f64> = (0..n).map(|_| f64::from(rng.random_range(-50i32..50)) * 0.01).collect();
+            let mut sorted = v.clone();
+            sorted.sort_by(f64::total_cmp);
+            for (lo, hi) in [(0, n - 1), ((n - 1) * 2 / 100, (n - 1) * 98 / 100), (n / 2, n / 2)] {
+                let mut w = v.clone();
+                assert_eq!(order_statistics(&mut w, lo, hi), (sorted[lo], sorted[hi]), "n {n}, {lo}..{hi}");
+            }
+        }
     }
 
     #[test]

@@ -138,10 +138,15 @@ impl VoxelGrid {
     /// The mean point of every occupied voxel, with its voxel index.
     pub fn centroids(&self) -> Vec<([i64; 3], Point3<f64>)> {
         // A fixed order (by packed key), so that a refit does not depend on the hash map's.
-        let mut keys: Vec<(u64, &Voxel)> = self.voxels.iter().map(|(&k, v)| (k, v)).collect();
-        keys.sort_unstable_by_key(|(k, _)| *k);
-        keys.into_iter()
-            .map(|(key, v)| {
+        // The voxels copied out in the map's order, then sorted as (key, slot) pairs:
+        // sorting small pairs and reading a vector beats chasing keys through the map.
+        let voxels: Vec<(u64, Voxel)> = self.voxels.iter().map(|(&k, v)| (k, *v)).collect();
+        let mut order: Vec<(u64, u32)> = voxels.iter().enumerate().map(|(i, (k, _))| (*k, i as u32)).collect();
+        order.sort_unstable_by_key(|(k, _)| *k);
+        order
+            .into_iter()
+            .map(|(key, slot)| {
+                let v = &voxels[slot as usize].1;
                 let index = unpack(key);
                 let n = f64::from(v.count.max(1));
                 let p = [0, 1, 2].map(|k| index[k] as f64 * self.size_m + v.sum[k] / n);
