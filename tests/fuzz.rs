@@ -52,8 +52,9 @@ proptest! {
 }
 
 /// Found by the fuzzer: a record length of 7.9e18 made mcap's reader ask
-/// for that many bytes and the process abort on the allocation. Now the
-/// read stops with an error naming the file and the record's length.
+/// for that many bytes and the process abort on the allocation. Now that
+/// record is an error naming the file and the record's length, and reading
+/// goes on at the first chunk the file's summary lists.
 #[test]
 fn an_mcap_record_with_an_absurd_length_is_an_error_not_an_abort() {
     let mut bytes = seeds("mcap").remove(0);
@@ -63,8 +64,10 @@ fn an_mcap_record_with_an_absurd_length_is_an_error_not_an_abort() {
     let path = std::env::temp_dir().join(format!("stairway-absurd-{}.mcap", std::process::id()));
     std::fs::write(&path, &bytes).expect("write");
     let mut frames = stairway::ros::bag::BagFrames::open(&path, Default::default()).expect("open");
-    assert!(frames.by_ref().next().is_none());
+    let read = frames.by_ref().count();
     let e = frames.error.take().expect("an error").to_string();
-    assert!(e.contains(&path.display().to_string()), "{e}");
+    assert!(e.contains(&path.display().to_string()) && e.contains("7953759501473250314"), "{e}");
+    assert!(e.contains("read on from the chunk at byte"), "{e}");
+    assert_eq!(read, 3, "the seed's three frames, read past the damaged header");
     let _ = std::fs::remove_file(&path);
 }

@@ -274,7 +274,25 @@ impl McapMessages {
                 }
             }
             let (path, file, reader, offset) = self.current.as_mut()?;
-            let Some(event) = reader.next_event() else {
+            // The mcap crate's reader can panic on malformed data (an uncompressed chunk whose
+            // record runs past the chunk underflows a counter: found by the fuzzer). A panic
+            // there is corruption like any other; the reader is replaced, never used again.
+            let guarded = &mut *reader;
+            let event = std::panic::catch_unwind(std::panic::AssertUnwindSafe(move || {
+                let guarded = guarded;
+                guarded.next_event()
+            }));
+            let event = match event {
+                Ok(event) => event,
+                Err(_) => {
+                    let (path, offset) = (path.clone(), *offset);
+                    if self.fail(path, offset, "malformed records (the MCAP reader gave up)".into()) {
+                        continue;
+                    }
+                    return None;
+                }
+            };
+            let Some(event) = event else {
                 let path = path.clone();
                 self.current = None;
                 if self.end_of_file(path) {
