@@ -101,6 +101,12 @@ impl ZenohArgs {
             set(&mut config, "scouting/multicast/enabled", "false".into())?;
         }
         if let Some(tls) = &self.tls {
+            if !TLS_BUILT_IN {
+                return Err(anyhow!(
+                    "TLS certificates given ({}), but this build has no TLS transport (build with `--features tls`)",
+                    tls.cert.display()
+                ));
+            }
             for (what, path) in [("CA certificate", &tls.ca), ("certificate", &tls.cert), ("private key", &tls.key)] {
                 let text = std::fs::read_to_string(path)
                     .with_context(|| format!("TLS {what} {}: cannot read it", path.display()))?;
