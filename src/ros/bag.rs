@@ -123,8 +123,10 @@ pub struct RawMessage {
 }
 
 /// Streams the messages of one or more MCAP files, record by record
-/// (mcap's sans-io reader over plain file reads). Reading stops at the
-/// first corrupt or cut record, which is kept in [`McapMessages::error`].
+/// (mcap's sans-io reader over plain file reads). After a corrupt record,
+/// reading goes on at the next chunk that the file's summary lists; where
+/// there is none (a cut file) it stops. Either is kept in
+/// [`McapMessages::error`].
 pub struct McapMessages {
     files: VecDeque<PathBuf>,
     current: Option<(PathBuf, File, LinearReader, u64)>,
@@ -447,7 +449,8 @@ pub struct BagFrames {
     tf: TfBuffer,
     pending: VecDeque<Pending>,
     ready: VecDeque<Result<InputFrame, FrameSkip>>,
-    /// The first fatal error (a corrupt or cut file); reading stops there.
+    /// The first fatal error (a cut file, or damage with no chunk after it), or the damage
+    /// read past (`BagError::Damaged`, reported at the end).
     pub error: Option<BagError>,
     /// Depth frames read.
     pub frames_read: usize,
