@@ -5,6 +5,9 @@ use std::path::{Path, PathBuf};
 
 use super::description::Building;
 
+/// The largest coordinate \[m\] or angle \[deg\] a building file may hold.
+pub const MAX_COORDINATE: f64 = 500.0;
+
 /// Why a building file was refused.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -95,9 +98,12 @@ impl Validator<'_> {
         }
     }
 
+    /// Coordinates \[m\] and angles \[deg\]: finite and within ±[`MAX_COORDINATE`]. A building
+    /// lies within 500 m of its origin: its floor grids are sized from its extent (the fuzzer
+    /// found a slab corner at 1e87 m making the surveyed map allocate until the process died).
     fn finite(&self, key: String, values: &[f64]) -> Result<(), BuildingError> {
-        match values.iter().find(|v| !v.is_finite()) {
-            Some(v) => Err(self.fail(key, v, "must be a finite number")),
+        match values.iter().find(|v| !v.is_finite() || v.abs() > MAX_COORDINATE) {
+            Some(v) => Err(self.fail(key, v, &format!("must be a finite number within ±{MAX_COORDINATE}"))),
             None => Ok(()),
         }
     }
