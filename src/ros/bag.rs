@@ -157,6 +157,15 @@ struct FileSummary {
     messages: Option<u64>,
 }
 
+/// An MCAP reader bounded to [`MAX_RECORD_BYTES`] a record (a corrupt length must not make it
+/// ask for exabytes); `mid_file` when it starts at a chunk, after the file's opening magic.
+fn new_reader(mid_file: bool) -> LinearReader {
+    let options = mcap::sans_io::linear_reader::LinearReaderOptions::default()
+        .with_record_length_limit(MAX_RECORD_BYTES)
+        .with_skip_start_magic(mid_file);
+    LinearReader::new_with_options(options)
+}
+
 /// The footer's length with the closing magic: opcode, length, two offsets, CRC, magic.
 const FOOTER_BYTES: u64 = 1 + 8 + 8 + 8 + 4 + 8;
 /// The longest summary section read \[bytes\].
@@ -254,9 +263,6 @@ impl McapMessages {
         loop {
             if self.current.is_none() {
                 let path = self.files.pop_front()?;
-                // A corrupt length must not make the reader ask for exabytes.
-                let options = mcap::sans_io::linear_reader::LinearReaderOptions::default()
-                    .with_record_length_limit(MAX_RECORD_BYTES);
                 match File::open(&path) {
                     Ok(mut f) => {
                         self.summary = read_summary(&mut f, &mut self.schemas, &mut self.channels);
@@ -267,7 +273,7 @@ impl McapMessages {
                         (self.last_record_end, self.read_since_record, self.resumed_at) = (0, false, None);
                         self.damages.clear();
                         self.file_messages = 0;
-                        self.current = Some((path, f, LinearReader::new_with_options(options), 0));
+                        self.current = Some((path, f, new_reader(false), 0));
                     }
                     Err(e) => {
                         self.error = Some(BagError::Open { path, message: e.to_string() });
@@ -389,10 +395,7 @@ impl McapMessages {
             use std::io::{Seek, SeekFrom};
             let (_, file, reader, offset) = self.current.as_mut()?;
             file.seek(SeekFrom::Start(at)).ok()?;
-            let options = mcap::sans_io::linear_reader::LinearReaderOptions::default()
-                .with_record_length_limit(MAX_RECORD_BYTES)
-                .with_skip_start_magic(true);
-            *reader = LinearReader::new_with_options(options);
+            *reader = new_reader(true);
             *offset = at;
             Some(at)
         });
