@@ -166,13 +166,37 @@ pub fn evaluate_building(name: &str, b: &Building, config: SimConfig, models: &M
 
 /// The five trials of `maps/paper-trials/`.
 pub fn paper_trials(dir: &Path, models: &ModelConfig) -> anyhow::Result<Vec<Case>> {
-    let mut out = Vec::new();
+    let mut jobs = Vec::new();
     for name in ["building1-front", "building1-rear", "building3", "davis-hall-front", "davis-hall-rear"] {
         let path = dir.join(format!("{name}.toml"));
-        let b = building::load(&path)?;
-        out.push(evaluate_building(name, &b, SimConfig::default(), models)?);
+        jobs.push((name.to_string(), building::load(&path)?, SimConfig::default()));
     }
-    Ok(out)
+    evaluate_all(jobs, models)
+}
+
+/// [`evaluate_building`] on every job, in their order, the jobs spread over
+/// the machine's cores (each case is independent and single-threaded).
+pub fn evaluate_all(jobs: Vec<(String, Building, SimConfig)>, models: &ModelConfig) -> anyhow::Result<Vec<Case>> {
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get()).min(jobs.len()).max(1);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut out: Vec<Option<anyhow::Result<Case>>> = (0..jobs.len()).map(|_| None).collect();
+    let done = std::sync::Mutex::new(&mut out);
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some((name, b, config)) = jobs.get(k) else { return };
+                let case = evaluate_building(name, b, config.clone(), models);
+                if let Ok(mut slots) = done.lock() {
+                    slots[k] = Some(case);
+                }
+            });
+        }
+    });
+    out.into_iter()
+        .zip(&jobs)
+        .map(|(case, (name, _, _))| case.unwrap_or_else(|| Err(anyhow::anyhow!("{name}: its evaluation stopped"))))
+        .collect()
 }
 
 /// A random flight of the ranges in the trials' hall, as a building file.
@@ -252,14 +276,14 @@ size_m = [7.3, 8.3, 0.2]
 
 /// The 20 seeded random flights.
 pub fn random_set(models: &ModelConfig) -> anyhow::Result<Vec<Case>> {
-    let mut out = Vec::new();
+    let mut jobs = Vec::new();
     for seed in 1..=20u64 {
         let (text, camera_height) = random_stairway(seed);
         let name = format!("random-{seed}");
         let b = building::parse(&text, Path::new(&name))?;
         let mut config = SimConfig { seed, ..SimConfig::default() };
         config.mount.height_m = camera_height;
-        out.push(evaluate_building(&name, &b, config, models)?);
+        jobs.push((name, b, config));
     }
-    Ok(out)
+    evaluate_all(jobs, models)
 }

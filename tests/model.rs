@@ -37,11 +37,9 @@ fn table_one_on_the_paper_trials_beats_the_paper() {
 
 #[test]
 fn twenty_random_flights_beat_the_paper() {
-    // The targets (0.5 cm, 0.5 cm, 3 cm, 0.5 deg) hold for step height
-    // only; this holds the line at what is reached (0.09 cm, 1.28 cm, 5.5 cm,
-    // 1.05 deg; see the README) so that it does not get worse.
+    // The targets: 0.5 cm, 0.5 cm, 3 cm, 0.5 deg.
     let cases = eval::random_set(&ModelConfig::default()).unwrap();
-    check("random", &cases, [0.005, 0.015, 0.07, 1.5]);
+    check("random", &cases, [0.005, 0.005, 0.03, 0.5]);
 }
 
 /// Models reported over a whole simulated sequence (at 10 Hz), with the drifting odometry poses.

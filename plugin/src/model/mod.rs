@@ -51,6 +51,15 @@ pub struct ModelConfig {
     pub edge_support_width_fraction: f64,
     /// An edge cluster needs at least this fraction of the aggregate's points. Default `0.01`.
     pub edge_support_aggregate_fraction: f64,
+    /// An edge's position along the ascent is the median of its points within
+    /// this of its front (see [`steps::edge_clusters`]) \[m\]. Default `0.05`:
+    /// wider than the sensor's spread of one nosing at 4 m, narrower than
+    /// the shallowest step depth codes allow (0.22 m) by four times.
+    pub nosing_window_m: f64,
+    /// Register each observation to its stairway's current lattice along the
+    /// direction of ascent before it joins the aggregate (see
+    /// [`register_to_lattice`]). Default `true`.
+    pub register_observations: bool,
     /// Edges lower than this above the floor are not step edges \[m\]. Default `0.05`:
     /// half the lowest riser building codes allow.
     pub min_edge_height_m: f64,
@@ -78,6 +87,8 @@ impl Default for ModelConfig {
             cluster_cell_m: 0.02,
             edge_support_width_fraction: 0.25,
             edge_support_aggregate_fraction: 0.01,
+            nosing_window_m: 0.05,
+            register_observations: true,
             min_edge_height_m: 0.05,
             converge_refits: 3,
             converge_step_m: 0.003,
@@ -110,6 +121,7 @@ impl ModelConfig {
             ("voxel_m", self.voxel_m),
             ("ransac_threshold_m", self.ransac_threshold_m),
             ("cluster_cell_m", self.cluster_cell_m),
+            ("nosing_window_m", self.nosing_window_m),
             ("outlier_std_ratio", self.outlier_std_ratio),
         ];
         for (key, v) in positive {
@@ -140,6 +152,21 @@ pub enum StepEstimate {
     Lattice,
     /// The paper's mean of adjacent differences (only two edges).
     Differences,
+}
+
+/// Observations whose edge lengths give the width; with fewer, the
+/// aggregate's extent does.
+pub const MIN_WIDTH_OBSERVATIONS: u64 = 5;
+
+/// Where a model's width comes from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WidthSource {
+    /// The aggregate's extent across the flight (the widest edges, 2nd to 98th percentile).
+    #[default]
+    Aggregate,
+    /// The 90th percentile of each observation's longest edge (see [`EdgeLengths`]).
+    EdgeLengths,
 }
 
 /// Standard errors of a model's parameters.
@@ -196,6 +223,9 @@ pub struct StairwayModel {
     pub std_error: StdErrors,
     /// The parameters have been stable over the last refits.
     pub converged: bool,
+    /// Where the width comes from.
+    #[serde(default)]
+    pub width_source: WidthSource,
     /// Voxels in the aggregate.
     pub voxels: usize,
     /// Voxels left after outlier removal and RANSAC.
@@ -220,6 +250,65 @@ pub struct Stairway {
     floor_sum: f64,
     model: Option<StairwayModel>,
     history: Vec<[f64; 4]>,
+    #[serde(default)]
+    lengths: EdgeLengths,
+}
+
+/// The longest step edge of each observation, as a histogram of 5 mm bins
+/// (memory bounded by the lengths seen, not by the observations).
+///
+/// Width comes from these rather than from the aggregate's extent across:
+/// odometry drifts between frames, and the aggregate holds every edge as
+/// copies shifted across the flight as well as along it, so its extent
+/// grows with the drift; one frame's edge is rigid. A frame that sees an
+/// edge whole gives the width; frames nearer the flight see edges cut by
+/// the image. The width is their 90th percentile: the edges seen whole,
+/// less one in ten for a line that ran past an end.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct EdgeLengths {
+    bins: std::collections::BTreeMap<u32, u32>,
+    count: u64,
+}
+
+impl EdgeLengths {
+    const BIN_M: f64 = 0.005;
+
+    fn add(&mut self, length_m: f64) {
+        if length_m.is_finite() && length_m > 0.0 && length_m < 1000.0 {
+            *self.bins.entry((length_m / Self::BIN_M) as u32).or_default() += 1;
+            self.count += 1;
+        }
+    }
+
+    fn absorb(&mut self, other: &EdgeLengths) {
+        for (&k, &n) in &other.bins {
+            *self.bins.entry(k).or_default() += n;
+        }
+        self.count += other.count;
+    }
+
+    /// Lengths recorded.
+    pub fn len(&self) -> u64 {
+        self.count
+    }
+
+    /// Whether none is.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// The `q` quantile \[m\] (bin centre), if any length is recorded.
+    pub fn quantile(&self, q: f64) -> Option<f64> {
+        let target = ((self.count.saturating_sub(1)) as f64 * q.clamp(0.0, 1.0)).round() as u64;
+        let mut seen = 0u64;
+        for (&k, &n) in &self.bins {
+            seen += u64::from(n);
+            if seen > target {
+                return Some((f64::from(k) + 0.5) * Self::BIN_M);
+            }
+        }
+        None
+    }
 }
 
 impl Stairway {
@@ -233,6 +322,7 @@ impl Stairway {
             floor_sum: 0.0,
             model: None,
             history: Vec::new(),
+            lengths: EdgeLengths::default(),
         }
     }
 
@@ -249,6 +339,11 @@ impl Stairway {
     /// The aggregate.
     pub fn grid(&self) -> &VoxelGrid {
         &self.grid
+    }
+
+    /// The longest edge of each observation.
+    pub fn edge_lengths(&self) -> &EdgeLengths {
+        &self.lengths
     }
 
     /// The latest model, if a refit has succeeded.
@@ -357,7 +452,23 @@ impl StairwayTracker {
             }
         };
         let s = &mut self.stairways[index];
-        s.grid.insert(observation.points_in_camera.iter().map(|p| map_from_camera * p));
+        let mut points: Vec<Point3<f64>> = observation.points_in_camera.iter().map(|p| map_from_camera * p).collect();
+        if self.config.register_observations {
+            if let Some(model) = s.model.as_ref() {
+                register_to_lattice(model, s.floor_z(), &mut points, self.config.nosing_window_m);
+            }
+        }
+        s.grid.insert(points);
+        // The observation's longest edge above the floor, across the map's XY plane.
+        let low = floor_z_m + self.config.min_edge_height_m;
+        let longest = observation
+            .lines
+            .iter()
+            .map(|l| l.ends_in_camera.map(|p| map_from_camera * p))
+            .filter(|[a, b]| (a.z + b.z) / 2.0 >= low)
+            .map(|[a, b]| (a.x - b.x).hypot(a.y - b.y))
+            .fold(0.0, f64::max);
+        s.lengths.add(longest);
         s.observations += 1;
         s.since_refit += 1;
         s.centroid_sum += centroid.coords;
@@ -400,6 +511,16 @@ impl StairwayTracker {
         s.since_refit = 0;
         let fitted = fit_model(&s.grid, s.floor_z(), &config, s.id as u64);
         let Some(mut model) = fitted else { return };
+        if s.lengths.len() >= MIN_WIDTH_OBSERVATIONS {
+            if let (Some(w), Some(lo), Some(hi)) =
+                (s.lengths.quantile(0.9), s.lengths.quantile(0.8), s.lengths.quantile(0.95))
+            {
+                model.size_m[1] = w;
+                // Half the spread of the frames that see the edges nearly whole.
+                model.std_error.width_m = ((hi - lo) / 2.0).max(EdgeLengths::BIN_M);
+                model.width_source = WidthSource::EdgeLengths;
+            }
+        }
         model.id = s.id;
         model.observations = s.observations;
         s.history.push([model.step_height_m, model.step_depth_m, model.width_m(), model.pitch_deg]);
@@ -441,10 +562,64 @@ impl StairwayTracker {
             keep.observations += absorbed.observations;
             keep.centroid_sum += absorbed.centroid_sum;
             keep.floor_sum += absorbed.floor_sum;
+            keep.lengths.absorb(&absorbed.lengths);
             keep.history.clear();
             self.refit(i);
         }
     }
+}
+
+/// Moves `points` (one observation, in the map frame) along `model`'s
+/// direction of ascent so that its step edges sit on the model's lattice,
+/// and returns the shift \[m\], or `None` (points unchanged) when the
+/// observation does not pin it down.
+///
+/// Odometry drifts between observations, so each one lands in the map a few
+/// centimetres off the last, and the aggregate becomes copies of every edge
+/// smeared along the ascent, which shortens or lengthens the measured step
+/// depth. Within one frame the edges are rigid, so one shift per frame
+/// undoes the drift along the ascent: the median, over the edges the frame
+/// sees, of each edge's front (as [`steps::edge_clusters`] measures it)
+/// less the lattice's position of that edge. Only shifts under a third of a
+/// step depth are applied: a shift near a whole step is ambiguous. Points
+/// are assigned to an edge by height (within a quarter rise), so the
+/// lattice's heights are taken as they are.
+pub fn register_to_lattice(
+    model: &StairwayModel,
+    floor_z: f64,
+    points: &mut [Point3<f64>],
+    front_window_m: f64,
+) -> Option<f64> {
+    let (h, d) = (model.step_height_m, model.step_depth_m);
+    if model.estimate != StepEstimate::Lattice || !(h > 0.0 && d > 0.0) {
+        return None;
+    }
+    let ascent = Vector3::new(model.yaw_rad.cos(), model.yaw_rad.sin(), 0.0);
+    let s_first = Vector3::from(model.bottom_m).dot(&ascent);
+    let steps = model.step_count as usize;
+    let mut offsets: Vec<Vec<f64>> = vec![Vec::new(); steps];
+    for p in points.iter() {
+        let k = ((p.z - floor_z) / h - 1.0).round();
+        if k < 0.0 || k >= steps as f64 || (p.z - floor_z - (k + 1.0) * h).abs() > h / 4.0 {
+            continue;
+        }
+        offsets[k as usize].push(p.coords.dot(&ascent) - (s_first + k * d));
+    }
+    const MIN_POINTS: usize = 10;
+    let mut fronts: Vec<f64> =
+        offsets.iter_mut().filter(|o| o.len() >= MIN_POINTS).map(|o| steps::front(o, front_window_m)).collect();
+    if fronts.len() < 2 {
+        return None;
+    }
+    let mid = fronts.len() / 2;
+    let shift = *fronts.select_nth_unstable_by(mid, f64::total_cmp).1;
+    if shift.abs() > d / 3.0 {
+        return None;
+    }
+    for p in points.iter_mut() {
+        *p -= ascent * shift;
+    }
+    Some(shift)
 }
 
 /// Algorithm 2 on one aggregate: the model, or `None` when it shows no flight
@@ -453,7 +628,12 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
     let cells = grid.centroids();
     let indices: Vec<[i64; 3]> = cells.iter().map(|(i, _)| *i).collect();
     let keep = outliers::keep_inliers(&indices, config.outlier_neighbours, config.outlier_std_ratio);
-    let points: Vec<Point3<f64>> = cells.iter().zip(&keep).filter(|(_, &k)| k).map(|((_, p), _)| *p).collect();
+    // Step edges stand a riser or more above the floor: a line on the floor
+    // (the foot of the first riser, a wall's foot along the same line) is
+    // none, and left in it would pull the plane down to the floor.
+    let low = floor_z + config.min_edge_height_m;
+    let points: Vec<Point3<f64>> =
+        cells.iter().zip(&keep).filter(|(_, &k)| k).map(|((_, p), _)| *p).filter(|p| p.z >= low).collect();
     let (plane, inliers) = ransac::fit_plane(&points, config.ransac_threshold_m, config.ransac_iterations, seed)?;
     let points: Vec<Point3<f64>> = points.iter().zip(&inliers).filter(|(_, &k)| k).map(|(p, _)| *p).collect();
     let up = Vector3::z();
@@ -476,24 +656,26 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
         .max(5.0) as usize;
     // Step edges stand a riser or more above the floor: a line on the floor
     // (the foot of the first riser, a wall's foot along the same line) is none.
-    let edges: Vec<EdgeCluster> = steps::edge_clusters(&local, config.cluster_cell_m, min_support)
-        .into_iter()
-        .filter(|e| e.z >= floor_z + config.min_edge_height_m)
-        .collect();
+    let edges: Vec<EdgeCluster> =
+        steps::edge_clusters(&local, config.cluster_cell_m, min_support, config.nosing_window_m)
+            .into_iter()
+            .filter(|e| e.z >= floor_z + config.min_edge_height_m)
+            .collect();
 
     let differences = steps::adjacent_differences(&edges);
     let lattice = steps::fit_lattice(&edges);
-    let (fit, estimate) = match (lattice, differences) {
+    let distinct = steps::one_per_height(&edges);
+    let (fit, estimate) = match (lattice, steps::adjacent_differences(&distinct)) {
         (Some(l), _) => (l, StepEstimate::Lattice),
         // Two edges only: the paper's difference, as a two-point lattice without error estimates.
-        (None, Some((h, d))) if h > 0.0 => (
+        (None, Some((h, d))) if h >= steps::MIN_RISE_M => (
             steps::Lattice {
                 step_height_m: h,
                 step_depth_m: d,
                 se_height_m: f64::INFINITY,
                 se_depth_m: f64::INFINITY,
-                origin: (edges[0].s, edges[0].z),
-                indexed: edges.iter().enumerate().map(|(i, e)| (i as i64, e.clone())).collect(),
+                origin: (distinct[0].s, distinct[0].z),
+                indexed: distinct.iter().enumerate().map(|(i, e)| (i as i64, e.clone())).collect(),
             },
             StepEstimate::Differences,
         ),
@@ -510,7 +692,10 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
     // Width: the widest edge's robust extent; its error from the spread of the
     // widest three. The 2nd to 98th percentile of points spread evenly along
     // an edge cover 96 % of it.
-    let mut widths: Vec<f64> = used.iter().map(|(_, e)| (e.t_range.1 - e.t_range.0) / 0.96).collect();
+    // The highest edge is left out when others remain: it may be the nosing
+    // of the landing, which is often wider than the flight.
+    let flight_edges = if used.len() > 2 { &used[..used.len() - 1] } else { &used[..] };
+    let mut widths: Vec<f64> = flight_edges.iter().map(|(_, e)| (e.t_range.1 - e.t_range.0) / 0.96).collect();
     widths.sort_by(|a, b| b.total_cmp(a));
     let top3 = &widths[..widths.len().min(3)];
     // The median of the widest three: the widest alone is biased up by its noise.
@@ -521,7 +706,8 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
     } else {
         config.voxel_m
     };
-    let widest = used.iter().max_by(|a, b| (a.1.t_range.1 - a.1.t_range.0).total_cmp(&(b.1.t_range.1 - b.1.t_range.0)));
+    let widest =
+        flight_edges.iter().max_by(|a, b| (a.1.t_range.1 - a.1.t_range.0).total_cmp(&(b.1.t_range.1 - b.1.t_range.0)));
     let t_mid = widest.map_or(0.0, |(_, e)| (e.t_range.0 + e.t_range.1) / 2.0);
     // Pitch from the lattice: the angle of the nosing line, atan(h / d). The
     // RANSAC plane through the same edges agrees within its noise, but h and d
@@ -560,6 +746,7 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
         differences_m: differences.map(|(h, d)| [h, d]),
         std_error: StdErrors { step_height_m: se_h, step_depth_m: se_d, width_m: se_w, pitch_deg: se_p.to_degrees() },
         converged: false,
+        width_source: WidthSource::Aggregate,
         voxels: grid.len(),
         inliers: points.len(),
     })
@@ -588,6 +775,42 @@ mod tests {
             .collect();
         grid.insert(points);
         grid
+    }
+
+    #[test]
+    fn an_observation_shifted_along_the_ascent_is_moved_back_onto_the_lattice() {
+        let yaw = 0.4f64;
+        let grid = flight([1.0, -2.0], yaw, 0.0, (0.17, 0.28, 1.0, 6), 3);
+        let model = fit_model(&grid, 0.0, &ModelConfig::default(), 1).expect("a model");
+        let ascent = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+        // One frame's points of the same flight, 4 cm off along the ascent.
+        let one = flight([1.0, -2.0], yaw, 0.0, (0.17, 0.28, 1.0, 6), 9).centroids();
+        let mut points: Vec<Point3<f64>> = one.iter().map(|(_, p)| p + ascent * 0.04).collect();
+        let moved: Vec<Point3<f64>> = points.clone();
+        let shift = register_to_lattice(&model, 0.0, &mut points, 0.05).expect("a shift");
+        assert!((shift - 0.04).abs() < 0.005, "shift {shift}");
+        assert!(((moved[0] - points[0]) - ascent * shift).norm() < 1e-3, "moved along the model's ascent");
+        // Half a step off is ambiguous: nothing moves.
+        let mut points: Vec<Point3<f64>> = one.iter().map(|(_, p)| p + ascent * 0.14).collect();
+        let before = points.clone();
+        assert_eq!(register_to_lattice(&model, 0.0, &mut points, 0.05), None);
+        assert_eq!(points, before);
+    }
+
+    #[test]
+    fn edge_lengths_give_their_quantiles_in_bounded_memory() {
+        let mut lengths = EdgeLengths::default();
+        for k in 0..10_000 {
+            // Frames that see the edge whole (1.20 m) and frames that see it cut.
+            lengths.add(if k % 3 == 0 { 1.2 } else { 0.4 + (k % 100) as f64 * 0.005 });
+        }
+        lengths.add(f64::NAN);
+        lengths.add(-1.0);
+        assert_eq!(lengths.len(), 10_000);
+        assert!(lengths.bins.len() <= 101, "{} bins", lengths.bins.len());
+        let p90 = lengths.quantile(0.9).unwrap();
+        assert!((p90 - 1.2).abs() <= 0.005, "p90 {p90}");
+        assert!(EdgeLengths::default().quantile(0.9).is_none());
     }
 
     #[test]

@@ -6,6 +6,15 @@
 //! is estimated as well from 2 000), then the best plane's inliers are taken
 //! over all points. The random stream is seeded: one aggregate always gives
 //! one plane.
+//!
+//! A hypothesis scores its inliers less [`ABOVE_WEIGHT`] times the points
+//! more than the threshold above it (along its normal turned up). The edge plane is the top of a
+//! flight's profile: the nosings are on it and everything else the
+//! detector's lines sample at a flight (treads, the creases at their backs,
+//! the feet of risers beyond a nosing's depth jump) lies under it. Counting
+//! inliers alone, a plane through the creases, parallel to the right one
+//! or tilted across it, can win when creases outnumber nosings; every such
+//! plane has nosings above it.
 
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -13,11 +22,17 @@ use rand_pcg::Pcg64Mcg;
 
 use crate::detect::Plane;
 
+/// What a point above a hypothesis costs it, in inliers. A plane through
+/// the creases gains their points and loses the nosings' threefold, so it
+/// loses unless the creases outnumber the nosings more than four to one.
+pub const ABOVE_WEIGHT: i64 = 3;
+
 /// Points a hypothesis is scored on.
 pub const SCORE_SAMPLE: usize = 2000;
 
-/// The plane with the most points within `threshold_m`, after `iterations`
-/// hypotheses, refit on its inliers; and which points are its inliers.
+/// The plane with the best score (points within `threshold_m` less
+/// [`ABOVE_WEIGHT`] times the points farther than that above it), after `iterations` hypotheses, refit on its
+/// inliers; and which points are its inliers.
 pub fn fit_plane(points: &[Point3<f64>], threshold_m: f64, iterations: usize, seed: u64) -> Option<(Plane, Vec<bool>)> {
     if points.len() < 3 {
         return None;
@@ -28,11 +43,20 @@ pub fn fit_plane(points: &[Point3<f64>], threshold_m: f64, iterations: usize, se
     } else {
         (0..SCORE_SAMPLE).map(|_| rng.random_range(0..points.len())).collect()
     };
-    let mut best: Option<(usize, Vector3<f64>, Point3<f64>)> = None;
+    let mut best: Option<(i64, Vector3<f64>, Point3<f64>)> = None;
     for _ in 0..iterations {
         let [a, b, c] = [0; 3].map(|_| points[rng.random_range(0..points.len())]);
         let Some(normal) = (b - a).cross(&(c - a)).try_normalize(1e-9) else { continue };
-        let score = sample.iter().filter(|&&i| normal.dot(&(points[i] - a)).abs() <= threshold_m).count();
+        let normal = if normal.z < 0.0 { -normal } else { normal };
+        let mut score = 0i64;
+        for &i in &sample {
+            let distance = normal.dot(&(points[i] - a));
+            if distance.abs() <= threshold_m {
+                score += 1;
+            } else if distance > threshold_m {
+                score -= ABOVE_WEIGHT;
+            }
+        }
         if best.as_ref().is_none_or(|(s, _, _)| score > *s) {
             best = Some((score, normal, a));
         }
@@ -81,5 +105,30 @@ mod tests {
         let kept = inliers[..5000].iter().filter(|&&k| k).count();
         assert!(kept > 4800, "{kept} of the plane's 5000 points are inliers");
         assert!(fit_plane(&points[..2], 0.02, 10, 1).is_none());
+    }
+
+    #[test]
+    fn the_plane_of_the_nosings_wins_over_more_numerous_creases() {
+        // Four steps of 0.15 x 0.30 m seen from above: each nosing line has
+        // 300 points, the crease at the back of each tread 600.
+        let (h, d) = (0.15, 0.30);
+        let mut rng = Pcg64Mcg::seed_from_u64(5);
+        let noise = Normal::new(0.0, 0.005).unwrap();
+        let mut points = Vec::new();
+        for k in 0..4 {
+            let (x, z) = (k as f64 * d, (k + 1) as f64 * h);
+            for (dx, count) in [(0.0, 300), (d, 600)] {
+                for _ in 0..count {
+                    let y = rng.random_range(-0.5..0.5);
+                    points.push(Point3::new(x + dx + noise.sample(&mut rng), y, z + noise.sample(&mut rng)));
+                }
+            }
+        }
+        let (plane, _) = fit_plane(&points, 0.04, 200, 3).unwrap();
+        let normal = if plane.normal.z < 0.0 { -plane.normal } else { plane.normal };
+        let pitch = normal.x.abs().atan2(normal.z).to_degrees();
+        let truth = (h / d).atan().to_degrees();
+        assert!((pitch - truth).abs() < 1.0, "pitch {pitch} vs the nosings' {truth}");
+        assert!(plane.distance(&Point3::new(d, 0.0, 2.0 * h)).abs() < 0.01, "the plane runs through the nosings");
     }
 }

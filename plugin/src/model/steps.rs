@@ -32,7 +32,15 @@ pub struct EdgeCluster {
 
 /// Connected clusters of `points` (`(s, z, t)`) on a grid of `cell_m` in (s, z)
 /// with 8-connectivity; those with at least `min_support` points, lowest first.
-pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize) -> Vec<EdgeCluster> {
+///
+/// A cluster's position along the ascent is its front, not its mean: the
+/// median of its points within `front_window_m` behind its 5th percentile
+/// in `s`. At one tread's height the detector's lines sample the nosing and
+/// also what lies behind it at that height (the tread and its crease with
+/// the next riser, seen from above; the foot of the next riser beyond the
+/// nosing's depth jump, seen from below), up to a whole step depth back;
+/// the nosing is the front of all that.
+pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize, front_window_m: f64) -> Vec<EdgeCluster> {
     let key = |s: f64, z: f64| ((s / cell_m).floor() as i64, (z / cell_m).floor() as i64);
     let mut cells: KeyMap<Vec<usize>> = KeyMap::default();
     let pack = |(a, b): (i64, i64)| super::voxel::pack([a, b, 0]);
@@ -68,8 +76,8 @@ pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize) -> Ve
             continue;
         }
         let m = members.len() as f64;
-        let s = members.iter().map(|&i| points[i][0]).sum::<f64>() / m;
         let z = members.iter().map(|&i| points[i][1]).sum::<f64>() / m;
+        let s = front(&mut members.iter().map(|&i| points[i][0]).collect::<Vec<f64>>(), front_window_m);
         let mut t: Vec<f64> = members.iter().map(|&i| points[i][2]).collect();
         let rank = |q: f64| ((t.len() - 1) as f64 * q).round() as usize;
         let (lo, hi) = (rank(0.02), rank(0.98));
@@ -78,6 +86,30 @@ pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize) -> Ve
     }
     out.sort_by(|a, b| a.z.total_cmp(&b.z));
     out
+}
+
+/// The front of `values`: among those within `window` above their 5th
+/// percentile, the middle of the densest stretch `window / 2` long (the
+/// nosing is a sharp peak, what lies behind it a spread); `values` is
+/// reordered and must not be empty.
+pub fn front(values: &mut [f64], window: f64) -> f64 {
+    let n = values.len();
+    let k = (n - 1) * 5 / 100;
+    let (_, &mut start, rest) = values.select_nth_unstable_by(k, f64::total_cmp);
+    let mut near: Vec<f64> = rest.iter().copied().filter(|&v| v <= start + window).collect();
+    near.push(start);
+    near.sort_unstable_by(f64::total_cmp);
+    let span = window / 2.0;
+    let (mut best, mut best_count, mut j) = ((0, 0), 0, 0);
+    for i in 0..near.len() {
+        while j < near.len() && near[j] <= near[i] + span {
+            j += 1;
+        }
+        if j - i > best_count {
+            (best, best_count) = ((i, j), j - i);
+        }
+    }
+    near[(best.0 + best.1 - 1) / 2]
 }
 
 /// The `lo`-th and `hi`-th smallest of `values` (`lo <= hi < values.len()`), as a sort would
@@ -97,6 +129,27 @@ pub fn adjacent_differences(edges: &[EdgeCluster]) -> Option<(f64, f64)> {
     let h = edges.windows(2).map(|w| w[1].z - w[0].z).sum::<f64>() / n;
     let d = edges.windows(2).map(|w| w[1].s - w[0].s).sum::<f64>() / n;
     Some((h, d))
+}
+
+/// Two edges closer in height than this are not two steps \[m\].
+pub const MIN_RISE_M: f64 = 0.04;
+
+/// `edges` (lowest first) with one edge per height: of edges within
+/// [`MIN_RISE_M`] of each other in height, the front one (lowest `s`), as
+/// the nosing stands in front of whatever else lies at its tread's height.
+pub fn one_per_height(edges: &[EdgeCluster]) -> Vec<EdgeCluster> {
+    let mut out: Vec<EdgeCluster> = Vec::new();
+    for e in edges {
+        match out.last_mut() {
+            Some(last) if e.z - last.z < MIN_RISE_M => {
+                if e.s < last.s {
+                    *last = e.clone();
+                }
+            }
+            _ => out.push(e.clone()),
+        }
+    }
+    out
 }
 
 /// The lattice fit of the edges.
@@ -172,7 +225,7 @@ fn rebased(mut fit: Lattice) -> Lattice {
 /// more (smaller ones are two edges of one step, or noise).
 fn median_steps(edges: &[EdgeCluster]) -> Option<(f64, f64)> {
     let rising: Vec<(f64, f64)> =
-        edges.windows(2).map(|w| (w[1].z - w[0].z, w[1].s - w[0].s)).filter(|(dz, _)| *dz >= 0.04).collect();
+        edges.windows(2).map(|w| (w[1].z - w[0].z, w[1].s - w[0].s)).filter(|(dz, _)| *dz >= MIN_RISE_M).collect();
     if rising.is_empty() {
         return None;
     }
@@ -238,6 +291,20 @@ mod tests {
     }
 
     #[test]
+    fn the_front_is_the_nosing_peak_not_the_tread_behind_it() {
+        let mut rng = Pcg64Mcg::seed_from_u64(2);
+        let noise = Normal::new(0.0, 0.01).unwrap();
+        // 1,000 points of a nosing at s = 1.0, 2,000 spread over the 0.3 m tread behind it.
+        let mut values: Vec<f64> = (0..1000).map(|_| 1.0 + noise.sample(&mut rng)).collect();
+        values.extend((0..2000).map(|_| rng.random_range(1.0..1.3)));
+        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        let f = front(&mut values, 0.05);
+        assert!((f - 1.0).abs() < 0.01, "front {f}");
+        assert!(mean > 1.08, "the mean ({mean}) is what the front avoids");
+        assert_eq!(front(&mut [0.5], 0.05), 0.5);
+    }
+
+    #[test]
     fn order_statistics_are_what_a_sort_gives() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
@@ -256,20 +323,20 @@ mod tests {
     #[test]
     fn clusters_are_the_edges() {
         let points = flight(0.18, 0.28, 6, &[], 0.004, 1);
-        let edges = edge_clusters(&points, 0.02, 50);
+        let edges = edge_clusters(&points, 0.02, 50, 0.05);
         assert_eq!(edges.len(), 6);
         for (n, e) in edges.iter().enumerate() {
             assert!((e.z - (0.2 + n as f64 * 0.18)).abs() < 0.003 && (e.s - (0.3 + n as f64 * 0.28)).abs() < 0.003);
             assert!((e.t_range.1 - e.t_range.0 - 0.96).abs() < 0.05, "{:?}", e.t_range);
         }
-        assert!(edge_clusters(&points, 0.02, 500).is_empty(), "no cluster has 500 points");
+        assert!(edge_clusters(&points, 0.02, 500, 0.05).is_empty(), "no cluster has 500 points");
     }
 
     #[test]
     fn the_lattice_recovers_h_and_d_under_noise_and_a_missing_edge() {
         for (seed, (h, d)) in [(1, (0.196, 0.254)), (2, (0.165, 0.292)), (3, (0.12, 0.33))] {
             let points = flight(h, d, 8, &[3], 0.01, seed);
-            let edges = edge_clusters(&points, 0.02, 50);
+            let edges = edge_clusters(&points, 0.02, 50, 0.05);
             let lattice = fit_lattice(&edges).unwrap();
             assert!((lattice.step_height_m - h).abs() < 0.002, "h {} vs {h}", lattice.step_height_m);
             assert!((lattice.step_depth_m - d).abs() < 0.002, "d {} vs {d}", lattice.step_depth_m);
@@ -280,7 +347,7 @@ mod tests {
             let (dh, dd) = adjacent_differences(&edges).unwrap();
             assert!(dh > h * 1.1 && dd > d * 1.1, "differences {dh} {dd} with a missing edge");
         }
-        assert!(fit_lattice(&edge_clusters(&flight(0.2, 0.3, 2, &[], 0.005, 4), 0.02, 50)).is_none());
+        assert!(fit_lattice(&edge_clusters(&flight(0.2, 0.3, 2, &[], 0.005, 4), 0.02, 50, 0.05)).is_none());
     }
 }
 #[cfg(test)]
