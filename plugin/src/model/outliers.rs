@@ -90,8 +90,28 @@ pub fn keep_inliers(indices: &[[i64; 3]], k: usize, std_ratio: f64) -> Vec<bool>
     let means: Vec<f64> = match &occupancy {
         Occupancy::Dense { min, dims, bits } => {
             // The margin keeps every neighbour inside: plain linear offsets, no bounds tests.
-            let linear: Vec<(isize, f64)> =
-                offsets.iter().map(|(o, d)| (((o[2] * dims[1] + o[1]) * dims[0] + o[0]) as isize, *d)).collect();
+            // The 26 touching cells are tested one by one; a voxel with fewer
+            // than k of them occupied (a stray, an edge's rim) reads the whole
+            // cube row by row instead, a 7-bit window per row, and counts its
+            // neighbours by squared distance: 49 reads instead of 342 tests.
+            let touching = offsets.iter().take_while(|(_, d)| *d * *d <= 3.0 + 1e-9).count();
+            let linear: Vec<(isize, f64)> = offsets[..touching]
+                .iter()
+                .map(|(o, d)| (((o[2] * dims[1] + o[1]) * dims[0] + o[0]) as isize, *d))
+                .collect();
+            let r = SEARCH_RADIUS;
+            let rows: Vec<(isize, i64)> = (-r..=r)
+                .flat_map(|dz| (-r..=r).map(move |dy| (dz, dy)))
+                .map(|(dz, dy)| (((dz * dims[1] + dy) * dims[0] - r) as isize, dy * dy + dz * dz))
+                .collect();
+            let word = |bit: usize| bits.get(bit / 64).copied().unwrap_or(0);
+            let window = |first: usize| {
+                let (w, o) = (first / 64, first % 64);
+                let low = word(w * 64) >> o;
+                let high = if o == 0 { 0 } else { word((w + 1) * 64) << (64 - o) };
+                (low | high) & ((1 << (2 * r + 1)) - 1)
+            };
+            let max_d2 = (3 * r * r) as usize;
             indices
                 .iter()
                 .map(|i| {
@@ -103,8 +123,27 @@ pub fn keep_inliers(indices: &[[i64; 3]], k: usize, std_ratio: f64) -> Vec<bool>
                             found += 1;
                             sum += d;
                             if found == k {
-                                break;
+                                return mean_of(found, sum);
                             }
+                        }
+                    }
+                    let mut by_d2 = [0usize; 28];
+                    for &(start, row_d2) in &rows {
+                        let mut w = window((at + start) as usize);
+                        while w != 0 {
+                            let dx = w.trailing_zeros() as i64 - r;
+                            w &= w - 1;
+                            by_d2[(row_d2 + dx * dx) as usize] += 1;
+                        }
+                    }
+                    by_d2[0] = 0;
+                    let (mut found, mut sum) = (0, 0.0);
+                    for (d2, &count) in by_d2.iter().enumerate().take(max_d2 + 1) {
+                        let take = count.min(k - found);
+                        found += take;
+                        sum += take as f64 * (d2 as f64).sqrt();
+                        if found == k {
+                            break;
                         }
                     }
                     mean_of(found, sum)
@@ -155,6 +194,29 @@ mod tests {
         let strays_kept = keep[sheet..].iter().filter(|&&k| k).count();
         assert!(sheet_kept as f64 >= 0.98 * sheet as f64, "kept {sheet_kept} of {sheet} sheet voxels");
         assert_eq!(strays_kept, 0, "kept {strays_kept} strays");
+        // The dense path's row windows give what testing every cell in order of distance gives.
+        let reference: Vec<bool> = {
+            let set: std::collections::HashSet<[i64; 3]> = indices.iter().copied().collect();
+            let offsets = offsets_by_distance();
+            let means: Vec<f64> = indices
+                .iter()
+                .map(|i| {
+                    let (mut found, mut sum) = (0, 0.0);
+                    for (o, d) in &offsets {
+                        if found < 8 && set.contains(&[i[0] + o[0], i[1] + o[1], i[2] + o[2]]) {
+                            found += 1;
+                            sum += d;
+                        }
+                    }
+                    (sum + (8 - found) as f64 * (SEARCH_RADIUS + 1) as f64) / 8.0
+                })
+                .collect();
+            let n = means.len() as f64;
+            let mean = means.iter().sum::<f64>() / n;
+            let std = (means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / n).sqrt();
+            means.iter().map(|&m| m <= mean + std).collect()
+        };
+        assert_eq!(keep, reference);
         // The sparse path (a huge bounding box) gives the same answer.
         let mut far = indices.clone();
         far.push([1 << 19, 1 << 19, 1 << 19]);

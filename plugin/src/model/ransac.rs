@@ -43,20 +43,22 @@ pub fn fit_plane(points: &[Point3<f64>], threshold_m: f64, iterations: usize, se
     } else {
         (0..SCORE_SAMPLE).map(|_| rng.random_range(0..points.len())).collect()
     };
+    // The sample in three contiguous columns, so that scoring vectorises.
+    let column = |k: usize| -> Vec<f64> { sample.iter().map(|&i| points[i][k]).collect() };
+    let (xs, ys, zs) = (column(0), column(1), column(2));
     let mut best: Option<(i64, Vector3<f64>, Point3<f64>)> = None;
     for _ in 0..iterations {
         let [a, b, c] = [0; 3].map(|_| points[rng.random_range(0..points.len())]);
         let Some(normal) = (b - a).cross(&(c - a)).try_normalize(1e-9) else { continue };
         let normal = if normal.z < 0.0 { -normal } else { normal };
-        let mut score = 0i64;
-        for &i in &sample {
-            let distance = normal.dot(&(points[i] - a));
-            if distance.abs() <= threshold_m {
-                score += 1;
-            } else if distance > threshold_m {
-                score -= ABOVE_WEIGHT;
-            }
+        let offset = normal.dot(&a.coords);
+        let (mut inside, mut above) = (0i64, 0i64);
+        for ((x, y), z) in xs.iter().zip(&ys).zip(&zs) {
+            let distance = normal.x * x + normal.y * y + normal.z * z - offset;
+            inside += i64::from(distance.abs() <= threshold_m);
+            above += i64::from(distance > threshold_m);
         }
+        let score = inside - ABOVE_WEIGHT * above;
         if best.as_ref().is_none_or(|(s, _, _)| score > *s) {
             best = Some((score, normal, a));
         }

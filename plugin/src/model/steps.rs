@@ -90,27 +90,44 @@ pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize, front
 
 /// The front of `values`: among those within `window` above their 5th
 /// percentile, the middle of the densest stretch `window / 2` long (the
-/// nosing is a sharp peak, what lies behind it a spread); `values` is
-/// reordered and must not be empty.
+/// nosing is a sharp peak, what lies behind it a spread), found on
+/// [`FRONT_BINS`] bins across the window; `values` is reordered and must
+/// not be empty.
 pub fn front(values: &mut [f64], window: f64) -> f64 {
     let n = values.len();
     let k = (n - 1) * 5 / 100;
-    let (_, &mut start, rest) = values.select_nth_unstable_by(k, f64::total_cmp);
-    let mut near: Vec<f64> = rest.iter().copied().filter(|&v| v <= start + window).collect();
-    near.push(start);
-    near.sort_unstable_by(f64::total_cmp);
-    let span = window / 2.0;
-    let (mut best, mut best_count, mut j) = ((0, 0), 0, 0);
-    for i in 0..near.len() {
-        while j < near.len() && near[j] <= near[i] + span {
-            j += 1;
-        }
-        if j - i > best_count {
-            (best, best_count) = ((i, j), j - i);
+    let (_, &mut start, _) = values.select_nth_unstable_by(k, f64::total_cmp);
+    let bin = window / FRONT_BINS as f64;
+    let mut counts = [0u32; FRONT_BINS];
+    for &v in values.iter() {
+        let b = (v - start) / bin;
+        if (0.0..FRONT_BINS as f64).contains(&b) {
+            counts[b as usize] += 1;
         }
     }
-    near[(best.0 + best.1 - 1) / 2]
+    let span = FRONT_BINS / 2;
+    let (mut best, mut best_count, mut running) = (0, 0u32, counts[..span].iter().sum::<u32>());
+    for first in 0..=FRONT_BINS - span {
+        if first > 0 {
+            running = running - counts[first - 1] + counts.get(first + span - 1).copied().unwrap_or(0);
+        }
+        if running > best_count {
+            (best, best_count) = (first, running);
+        }
+    }
+    // The median of the densest stretch, to a bin.
+    let (mut seen, half) = (0u32, best_count.div_ceil(2).max(1));
+    for (b, &c) in counts.iter().enumerate().skip(best).take(span) {
+        seen += c;
+        if seen >= half {
+            return start + (b as f64 + 0.5) * bin;
+        }
+    }
+    start
 }
+
+/// Bins across [`front`]'s window: 1 mm for the default 5 cm.
+pub const FRONT_BINS: usize = 50;
 
 /// The `lo`-th and `hi`-th smallest of `values` (`lo <= hi < values.len()`), as a sort would
 /// place them, in linear time; `values` is reordered.
@@ -301,7 +318,7 @@ mod tests {
         let f = front(&mut values, 0.05);
         assert!((f - 1.0).abs() < 0.01, "front {f}");
         assert!(mean > 1.08, "the mean ({mean}) is what the front avoids");
-        assert_eq!(front(&mut [0.5], 0.05), 0.5);
+        assert!((front(&mut [0.5], 0.05) - 0.5).abs() <= 0.001, "one value is its own front, to a bin");
     }
 
     #[test]

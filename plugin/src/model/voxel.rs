@@ -141,8 +141,7 @@ impl VoxelGrid {
         // The voxels copied out in the map's order, then sorted as (key, slot) pairs:
         // sorting small pairs and reading a vector beats chasing keys through the map.
         let voxels: Vec<(u64, Voxel)> = self.voxels.iter().map(|(&k, v)| (k, *v)).collect();
-        let mut order: Vec<(u64, u32)> = voxels.iter().enumerate().map(|(i, (k, _))| (*k, i as u32)).collect();
-        order.sort_unstable_by_key(|(k, _)| *k);
+        let order = key_order(&voxels);
         order
             .into_iter()
             .map(|(key, slot)| {
@@ -156,11 +155,73 @@ impl VoxelGrid {
     }
 }
 
+/// `(key, slot)` of every voxel, in key order: by a radix sort on the keys
+/// made compact over the voxels' bounding box (the same order: z, then y,
+/// then x), or by a comparison sort when the box is too large for that.
+fn key_order(voxels: &[(u64, Voxel)]) -> Vec<(u64, u32)> {
+    let mut order: Vec<(u64, u32)> = voxels.iter().enumerate().map(|(i, (k, _))| (*k, i as u32)).collect();
+    let (mut min, mut max) = ([i64::MAX; 3], [i64::MIN; 3]);
+    for (k, _) in voxels {
+        let i = unpack(*k);
+        for a in 0..3 {
+            min[a] = min[a].min(i[a]);
+            max[a] = max[a].max(i[a]);
+        }
+    }
+    let dims = [0, 1, 2].map(|a| (max[a] - min[a] + 1).max(1) as u64);
+    const DIGIT: u32 = 11;
+    let bits = dims.iter().map(|d| 64 - (d - 1).leading_zeros()).sum::<u32>();
+    if voxels.len() < 1024 || bits > 4 * DIGIT {
+        order.sort_unstable_by_key(|(k, _)| *k);
+        return order;
+    }
+    let compact = |key: u64| {
+        let i = unpack(key);
+        (((i[2] - min[2]) as u64 * dims[1] + (i[1] - min[1]) as u64) * dims[0]) + (i[0] - min[0]) as u64
+    };
+    let mut keyed: Vec<(u64, u32)> = order.iter().map(|&(k, slot)| (compact(k), slot)).collect();
+    let mut spare = vec![(0u64, 0u32); keyed.len()];
+    let mask = (1u64 << DIGIT) - 1;
+    for pass in 0..bits.div_ceil(DIGIT) {
+        let shift = pass * DIGIT;
+        let mut counts = vec![0usize; 1 << DIGIT];
+        for &(k, _) in &keyed {
+            counts[((k >> shift) & mask) as usize] += 1;
+        }
+        let mut at = 0;
+        for c in counts.iter_mut() {
+            (*c, at) = (at, at + *c);
+        }
+        for &(k, slot) in &keyed {
+            let digit = ((k >> shift) & mask) as usize;
+            spare[counts[digit]] = (k, slot);
+            counts[digit] += 1;
+        }
+        std::mem::swap(&mut keyed, &mut spare);
+    }
+    keyed.into_iter().map(|(_, slot)| (voxels[slot as usize].0, slot)).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_pcg::Pcg64Mcg;
+
+    #[test]
+    fn the_radix_order_is_the_key_order() {
+        let mut rng = Pcg64Mcg::seed_from_u64(3);
+        for spread in [30i64, 3000, 1 << 19] {
+            let voxels: Vec<(u64, Voxel)> = (0..5000)
+                .map(|_| (pack([0; 3].map(|_| rng.random_range(-spread..spread))), Voxel::default()))
+                .collect();
+            let mut sorted: Vec<u64> = voxels.iter().map(|v| v.0).collect();
+            sorted.sort_unstable();
+            let order = key_order(&voxels);
+            assert_eq!(order.iter().map(|o| o.0).collect::<Vec<_>>(), sorted, "spread {spread}");
+            assert!(order.iter().all(|&(k, slot)| voxels[slot as usize].0 == k));
+        }
+    }
 
     #[test]
     fn keys_round_trip() {
