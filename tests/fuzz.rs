@@ -61,7 +61,7 @@ fn an_mcap_record_with_an_absurd_length_is_an_error_not_an_abort() {
     // After the 8-byte magic: the header record's opcode, then its u64 length.
     bytes[9..17].copy_from_slice(&7_953_759_501_473_250_314u64.to_le_bytes());
     run("mcap", &bytes);
-    let path = std::env::temp_dir().join(format!("stairway-absurd-{}.mcap", std::process::id()));
+    let path = super::scratch("absurd.mcap");
     std::fs::write(&path, &bytes).expect("write");
     let mut frames = stairway::ros::bag::BagFrames::open(&path, Default::default()).expect("open");
     let read = frames.by_ref().count();

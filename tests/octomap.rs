@@ -13,7 +13,7 @@ use stairway_plugin::{OccupancyTree, OctreeConfig, OctreeMap};
 const GEB079: &str = "../shared/data/real/octomap/geb079.bt";
 
 fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("stairway-octomap-{}", std::process::id()));
+    let dir = super::scratch("octomap");
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }

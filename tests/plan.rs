@@ -142,7 +142,7 @@ fn the_blocked_flight_of_the_lab_leads_nowhere() {
 
 #[test]
 fn stairway_plan_prints_json_and_pictures() {
-    let out = std::env::temp_dir().join(format!("stairway-plan-{}", std::process::id()));
+    let out = super::scratch("plan");
     let run = |robot: &str, extra: &[&str]| {
         let output = Command::new(env!("CARGO_BIN_EXE_stairway"))
             .args(["plan", "--building", "maps/two-floor-office", "--robot", robot, "--out"])

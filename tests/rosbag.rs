@@ -12,7 +12,7 @@ use stairway::ros::bag::{BagFrames, BagOptions};
 use stairway::sim::{SimConfig, SimScratch, Simulation};
 
 fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("stairway-rosbag-{}-{name}", std::process::id()));
+    let dir = super::scratch(&format!("rosbag-{name}"));
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }

@@ -15,7 +15,7 @@ fn stairway(args: &[&str]) -> (bool, String, String) {
 }
 
 fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("stairway-run-{}-{name}", std::process::id()));
+    let dir = super::scratch(&format!("run-{name}"));
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }

@@ -8,7 +8,7 @@ use stairway::tum::TumRecording;
 
 #[test]
 fn sim_writes_a_tum_folder_that_reads_back() {
-    let out = std::env::temp_dir().join(format!("stairway-sim-test-{}", std::process::id()));
+    let out = super::scratch("sim-test");
     let _ = std::fs::remove_dir_all(&out);
     let status = Command::new(env!("CARGO_BIN_EXE_stairway"))
         .args(["sim", "maps/paper-trials/davis-hall-front.toml", "--frames", "45", "--seed", "3", "--out"])

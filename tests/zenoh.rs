@@ -46,7 +46,7 @@ fn office() -> &'static Building {
 /// A simulated rosbag2 recording of one of the office's approaches, made once per test run.
 fn recording(route: &str) -> PathBuf {
     static MADE: OnceLock<std::sync::Mutex<Vec<String>>> = OnceLock::new();
-    let dir = std::env::temp_dir().join(format!("stairway-zenoh-{}-{route}", std::process::id()));
+    let dir = super::scratch(&format!("zenoh-{route}"));
     let made = MADE.get_or_init(Default::default);
     let mut made = made.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     if !made.iter().any(|r| r == route) {
@@ -313,7 +313,7 @@ fn the_shipped_zenoh_configs_are_valid() {
         }
     }
     assert!(seen >= 3);
-    let broken = std::env::temp_dir().join(format!("stairway-zenoh-broken-{}.json5", std::process::id()));
+    let broken = super::scratch("zenoh-broken.json5");
     std::fs::write(&broken, "{ mode: \"peer\", no_such_key: 1 }").expect("write");
     let e = ZenohArgs { config: Some(broken.clone()), ..ZenohArgs::default() }.config().expect_err("refused");
     assert!(e.to_string().contains(&broken.display().to_string()), "{e}");
@@ -420,7 +420,7 @@ fn only_signed_in_robots_write_and_only_their_own_keys() {
 /// Certificates made by the shipped script: a fleet CA with `ids`, in a fresh folder.
 #[cfg(feature = "tls")]
 fn certificates(name: &str, ids: &[&str]) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("stairway-certs-{name}-{}", std::process::id()));
+    let dir = super::scratch(&format!("certs-{name}"));
     let _ = std::fs::remove_dir_all(&dir);
     let out = std::process::Command::new("maps/zenoh/make-certs.sh")
         .arg(&dir)
@@ -519,7 +519,7 @@ fn spawn_node(port: u16, snapshot: &Path) -> std::process::Child {
 #[test]
 fn a_killed_node_restarts_from_its_last_whole_snapshot_and_sigterm_stops_it_cleanly() {
     use stairway::live::snapshot;
-    let dir = std::env::temp_dir().join(format!("stairway-kill-{}", std::process::id()));
+    let dir = super::scratch("kill");
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
     let snap = dir.join("k1.snapshot");
