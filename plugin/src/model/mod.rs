@@ -591,7 +591,15 @@ pub fn register_to_lattice(
     front_window_m: f64,
 ) -> Option<f64> {
     let (h, d) = (model.step_height_m, model.step_depth_m);
-    if model.estimate != StepEstimate::Lattice || !(h > 0.0 && d > 0.0) {
+    // A model restored from a stored state is checked like any input: no
+    // registration against one that no flight could have.
+    const MAX_STEPS: u32 = 1000;
+    let plausible = h.is_finite() && h > 0.0 && d.is_finite() && d > 0.0 && model.yaw_rad.is_finite();
+    if model.estimate != StepEstimate::Lattice
+        || !plausible
+        || model.step_count > MAX_STEPS
+        || !model.bottom_m.iter().all(|c| c.is_finite())
+    {
         return None;
     }
     let ascent = Vector3::new(model.yaw_rad.cos(), model.yaw_rad.sin(), 0.0);
@@ -790,6 +798,15 @@ mod tests {
         let shift = register_to_lattice(&model, 0.0, &mut points, 0.05).expect("a shift");
         assert!((shift - 0.04).abs() < 0.005, "shift {shift}");
         assert!(((moved[0] - points[0]) - ascent * shift).norm() < 1e-3, "moved along the model's ascent");
+        // A model no flight could have (as a corrupt stored state might hold) registers nothing.
+        for broken in [
+            StairwayModel { step_count: u32::MAX, ..model.clone() },
+            StairwayModel { yaw_rad: f64::NAN, ..model.clone() },
+            StairwayModel { step_depth_m: f64::INFINITY, ..model.clone() },
+        ] {
+            let mut points: Vec<Point3<f64>> = one.iter().map(|(_, p)| p + ascent * 0.04).collect();
+            assert_eq!(register_to_lattice(&broken, 0.0, &mut points, 0.05), None);
+        }
         // Half a step off is ambiguous: nothing moves.
         let mut points: Vec<Point3<f64>> = one.iter().map(|(_, p)| p + ascent * 0.14).collect();
         let before = points.clone();
