@@ -51,8 +51,8 @@ pub struct ModelConfig {
     pub edge_support_width_fraction: f64,
     /// An edge cluster needs at least this fraction of the aggregate's points. Default `0.01`.
     pub edge_support_aggregate_fraction: f64,
-    /// An edge's position along the ascent is the median of its points within
-    /// this of its front (see [`steps::edge_clusters`]) \[m\]. Default `0.05`:
+    /// An edge's position along the ascent is the densest stretch among its
+    /// points within this of its front (see [`steps::front`]) \[m\]. Default `0.05`:
     /// wider than the sensor's spread of one nosing at 4 m, narrower than
     /// the shallowest step depth codes allow (0.22 m) by four times.
     pub nosing_window_m: f64,
@@ -662,13 +662,10 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
     let min_support = (config.edge_support_width_fraction * rough_width / config.voxel_m)
         .max(config.edge_support_aggregate_fraction * points.len() as f64)
         .max(5.0) as usize;
-    // Step edges stand a riser or more above the floor: a line on the floor
-    // (the foot of the first riser, a wall's foot along the same line) is none.
+    // Every point stands at least `low` (the floor line went before RANSAC),
+    // so every cluster does too.
     let edges: Vec<EdgeCluster> =
-        steps::edge_clusters(&local, config.cluster_cell_m, min_support, config.nosing_window_m)
-            .into_iter()
-            .filter(|e| e.z >= floor_z + config.min_edge_height_m)
-            .collect();
+        steps::edge_clusters(&local, config.cluster_cell_m, min_support, config.nosing_window_m);
 
     let differences = steps::adjacent_differences(&edges);
     let lattice = steps::fit_lattice(&edges);

@@ -104,11 +104,11 @@ pub fn keep_inliers(indices: &[[i64; 3]], k: usize, std_ratio: f64) -> Vec<bool>
                 .flat_map(|dz| (-r..=r).map(move |dy| (dz, dy)))
                 .map(|(dz, dy)| (((dz * dims[1] + dy) * dims[0] - r) as isize, dy * dy + dz * dz))
                 .collect();
-            let word = |bit: usize| bits.get(bit / 64).copied().unwrap_or(0);
+            let word = |w: usize| bits.get(w).copied().unwrap_or(0);
             let window = |first: usize| {
                 let (w, o) = (first / 64, first % 64);
-                let low = word(w * 64) >> o;
-                let high = if o == 0 { 0 } else { word((w + 1) * 64) << (64 - o) };
+                let low = word(w) >> o;
+                let high = if o == 0 { 0 } else { word(w + 1) << (64 - o) };
                 (low | high) & ((1 << (2 * r + 1)) - 1)
             };
             let max_d2 = (3 * r * r) as usize;

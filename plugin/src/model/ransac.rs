@@ -8,8 +8,8 @@
 //! one plane.
 //!
 //! A hypothesis scores its inliers less [`ABOVE_WEIGHT`] times the points
-//! more than the threshold above it (along its normal turned up). The edge plane is the top of a
-//! flight's profile: the nosings are on it and everything else the
+//! more than the threshold above it (along its normal turned up). The edge
+//! plane is the top of a flight's profile: the nosings are on it and everything else the
 //! detector's lines sample at a flight (treads, the creases at their backs,
 //! the feet of risers beyond a nosing's depth jump) lies under it. Counting
 //! inliers alone, a plane through the creases, parallel to the right one
@@ -31,8 +31,9 @@ pub const ABOVE_WEIGHT: i64 = 3;
 pub const SCORE_SAMPLE: usize = 2000;
 
 /// The plane with the best score (points within `threshold_m` less
-/// [`ABOVE_WEIGHT`] times the points farther than that above it), after `iterations` hypotheses, refit on its
-/// inliers; and which points are its inliers.
+/// [`ABOVE_WEIGHT`] times the points farther than that above it), after
+/// `iterations` hypotheses, refit on its inliers; and which points are its
+/// inliers.
 pub fn fit_plane(points: &[Point3<f64>], threshold_m: f64, iterations: usize, seed: u64) -> Option<(Plane, Vec<bool>)> {
     if points.len() < 3 {
         return None;

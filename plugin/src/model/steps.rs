@@ -33,9 +33,8 @@ pub struct EdgeCluster {
 /// Connected clusters of `points` (`(s, z, t)`) on a grid of `cell_m` in (s, z)
 /// with 8-connectivity; those with at least `min_support` points, lowest first.
 ///
-/// A cluster's position along the ascent is its front, not its mean: the
-/// median of its points within `front_window_m` behind its 5th percentile
-/// in `s`. At one tread's height the detector's lines sample the nosing and
+/// A cluster's position along the ascent is its [`front`] over
+/// `front_window_m`, not its mean. At one tread's height the detector's lines sample the nosing and
 /// also what lies behind it at that height (the tread and its crease with
 /// the next riser, seen from above; the foot of the next riser beyond the
 /// nosing's depth jump, seen from below), up to a whole step depth back;

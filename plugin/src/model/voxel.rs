@@ -138,11 +138,10 @@ impl VoxelGrid {
     /// The mean point of every occupied voxel, with its voxel index.
     pub fn centroids(&self) -> Vec<([i64; 3], Point3<f64>)> {
         // A fixed order (by packed key), so that a refit does not depend on the hash map's.
-        // The voxels copied out in the map's order, then sorted as (key, slot) pairs:
-        // sorting small pairs and reading a vector beats chasing keys through the map.
+        // The voxels copied out in the map's order, then put in key order as (key, slot)
+        // pairs: ordering small pairs and reading a vector beats chasing keys through the map.
         let voxels: Vec<(u64, Voxel)> = self.voxels.iter().map(|(&k, v)| (k, *v)).collect();
-        let order = key_order(&voxels);
-        order
+        key_order(&voxels)
             .into_iter()
             .map(|(key, slot)| {
                 let v = &voxels[slot as usize].1;
@@ -159,7 +158,6 @@ impl VoxelGrid {
 /// made compact over the voxels' bounding box (the same order: z, then y,
 /// then x), or by a comparison sort when the box is too large for that.
 fn key_order(voxels: &[(u64, Voxel)]) -> Vec<(u64, u32)> {
-    let mut order: Vec<(u64, u32)> = voxels.iter().enumerate().map(|(i, (k, _))| (*k, i as u32)).collect();
     let (mut min, mut max) = ([i64::MAX; 3], [i64::MIN; 3]);
     for (k, _) in voxels {
         let i = unpack(*k);
@@ -172,6 +170,7 @@ fn key_order(voxels: &[(u64, Voxel)]) -> Vec<(u64, u32)> {
     const DIGIT: u32 = 11;
     let bits = dims.iter().map(|d| 64 - (d - 1).leading_zeros()).sum::<u32>();
     if voxels.len() < 1024 || bits > 4 * DIGIT {
+        let mut order: Vec<(u64, u32)> = voxels.iter().enumerate().map(|(i, (k, _))| (*k, i as u32)).collect();
         order.sort_unstable_by_key(|(k, _)| *k);
         return order;
     }
@@ -179,7 +178,7 @@ fn key_order(voxels: &[(u64, Voxel)]) -> Vec<(u64, u32)> {
         let i = unpack(key);
         (((i[2] - min[2]) as u64 * dims[1] + (i[1] - min[1]) as u64) * dims[0]) + (i[0] - min[0]) as u64
     };
-    let mut keyed: Vec<(u64, u32)> = order.iter().map(|&(k, slot)| (compact(k), slot)).collect();
+    let mut keyed: Vec<(u64, u32)> = voxels.iter().enumerate().map(|(i, (k, _))| (compact(*k), i as u32)).collect();
     let mut spare = vec![(0u64, 0u32); keyed.len()];
     let mask = (1u64 << DIGIT) - 1;
     for pass in 0..bits.div_ceil(DIGIT) {
