@@ -63,6 +63,16 @@ pub struct ModelConfig {
     /// Edges lower than this above the floor are not step edges \[m\]. Default `0.05`:
     /// half the lowest riser building codes allow.
     pub min_edge_height_m: f64,
+    /// A voxel of the aggregate that no observation of its stairway has hit
+    /// for this many observations per point it holds is dropped at the next
+    /// refit (see [`VoxelGrid::prune`]) \[observations\]. Default `100`. A
+    /// stray of the sensor lands in a voxel of its own and is seldom hit
+    /// again, while the flight's voxels are hit by frame after frame; without
+    /// this the aggregate keeps growing with the strays of every frame. A
+    /// voxel hit at least once per 100 observations stays, and one that a
+    /// hundred points built up outlives its last hit by 10,000 observations.
+    /// `0` keeps every voxel.
+    pub prune_after_observations: usize,
     /// Refits whose parameters must agree before the model is converged. Default `3`.
     pub converge_refits: usize,
     /// Convergence: largest change of step height and depth over those refits \[m\]. Default `0.003`.
@@ -90,6 +100,7 @@ impl Default for ModelConfig {
             nosing_window_m: 0.05,
             register_observations: true,
             min_edge_height_m: 0.05,
+            prune_after_observations: 100,
             converge_refits: 3,
             converge_step_m: 0.003,
             converge_width_m: 0.02,
@@ -509,6 +520,9 @@ impl StairwayTracker {
         let config = self.config.clone();
         let s = &mut self.stairways[index];
         s.since_refit = 0;
+        if config.prune_after_observations > 0 {
+            s.grid.prune(u32::try_from(config.prune_after_observations).unwrap_or(u32::MAX));
+        }
         let fitted = fit_model(&s.grid, s.floor_z(), &config, s.id as u64);
         let Some(mut model) = fitted else { return };
         if s.lengths.len() >= MIN_WIDTH_OBSERVATIONS {
@@ -525,6 +539,9 @@ impl StairwayTracker {
         model.observations = s.observations;
         s.history.push([model.step_height_m, model.step_depth_m, model.width_m(), model.pitch_deg]);
         let n = config.converge_refits.max(1);
+        // Only the last n refits are ever read.
+        let excess = s.history.len().saturating_sub(n);
+        s.history.drain(..excess);
         let recent = &s.history[s.history.len().saturating_sub(n)..];
         let spread = |k: usize| {
             let (lo, hi) =
@@ -651,7 +668,11 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
     let across = up.cross(&ascent);
     let local: Vec<[f64; 3]> = points.iter().map(|p| [p.coords.dot(&ascent), p.z, p.coords.dot(&across)]).collect();
     // Support: a fraction of a full-width edge, from the points' own extent across.
-    let mut t: Vec<f64> = local.iter().map(|p| p[2]).collect();
+    // From every point up to 8192, else from an even stride through them:
+    // the 2nd and 98th percentiles of 8192 points are within a few
+    // millimetres of all's, and this width only sets the support.
+    let stride = local.len().div_ceil(8192).max(1);
+    let mut t: Vec<f64> = local.iter().step_by(stride).map(|p| p[2]).collect();
     let rough_width = if t.is_empty() {
         0.0
     } else {
@@ -853,6 +874,40 @@ mod tests {
             assert!((got - want).abs() < 0.03, "size {:?}", m.size_m);
         }
         assert!(m.std_error.step_height_m < 0.002 && m.std_error.pitch_deg < 0.5);
+    }
+
+    #[test]
+    fn the_aggregate_stops_growing_with_fresh_strays_and_keeps_its_flight() {
+        // Each observation: the flight with fresh noise, and 20 strays
+        // scattered through the space around it, new ones every time.
+        let observation = |n: u64| {
+            let mut rng = Pcg64Mcg::seed_from_u64(1000 + n);
+            let mut points: Vec<Point3<f64>> =
+                flight([0.0, 0.0], 0.3, 0.0, (0.18, 0.28, 1.0, 6), n).centroids().into_iter().map(|(_, p)| p).collect();
+            points.extend((0..20).map(|_| {
+                Point3::new(rng.random_range(-1.0..3.0), rng.random_range(-2.0..2.0), rng.random_range(0.1..1.5))
+            }));
+            let plane = crate::detect::Plane::fit(&points).unwrap();
+            EdgeObservation { points_in_camera: points, lines: Vec::new(), plane, pitch_rad: 0.0, bbox_px: [0.0; 4] }
+        };
+        let run = |prune_after_observations: usize| {
+            let config = ModelConfig { prune_after_observations, ..ModelConfig::default() };
+            let mut tracker = StairwayTracker::new(config).unwrap();
+            let mut sizes = Vec::new();
+            for n in 1..=400 {
+                tracker.observe(&observation(n), &Isometry3::identity(), 0.0);
+                if n % 200 == 0 {
+                    sizes.push(tracker.tracked()[0].grid().len());
+                }
+            }
+            (sizes, tracker.stairways().first().map(|m| (m.step_height_m, m.step_depth_m)))
+        };
+        let (kept, _) = run(0);
+        let (pruned, model) = run(10);
+        assert!(kept[1] as f64 > 1.3 * kept[0] as f64, "without pruning the strays pile up: {kept:?}");
+        assert!((pruned[1] as f64) < 1.05 * pruned[0] as f64, "with pruning the aggregate levels off: {pruned:?}");
+        let (h, d) = model.expect("a model");
+        assert!((h - 0.18).abs() < 0.005 && (d - 0.28).abs() < 0.005, "h {h} d {d}");
     }
 
     #[test]

@@ -11,59 +11,18 @@
 //! budget of 10 ms. Neighbours farther than [`SEARCH_RADIUS`] voxels count
 //! at that radius plus one.
 
-use super::voxel::{pack, KeyMap};
+use super::voxel::{counting_order, pack, KeyMap};
 
 /// Voxels searched around each voxel, per axis.
 pub const SEARCH_RADIUS: i64 = 3;
 
-/// Occupancy of a set of voxel indices: a dense bit set over their bounding
-/// box when it is small enough, else a hash set.
-enum Occupancy {
-    Dense { min: [i64; 3], dims: [i64; 3], bits: Vec<u64> },
-    Sparse(KeyMap<()>),
-}
+/// Largest plane (x by y, with margins) of the bit ring [`ring_means`] keeps
+/// \[voxels\]: 1 MiB a plane, 150 m^2 at 1 cm. A wider aggregate is searched
+/// through a hash set.
+const MAX_PLANE: i64 = 1 << 23;
 
-impl Occupancy {
-    fn new(indices: &[[i64; 3]]) -> Self {
-        let mut min = [i64::MAX; 3];
-        let mut max = [i64::MIN; 3];
-        for i in indices {
-            for k in 0..3 {
-                min[k] = min[k].min(i[k]);
-                max[k] = max[k].max(i[k]);
-            }
-        }
-        // A margin of the search radius all round, so that no neighbour test leaves the box.
-        let min = min.map(|m| m.saturating_sub(SEARCH_RADIUS));
-        let dims = [0, 1, 2].map(|k| (max[k].saturating_add(SEARCH_RADIUS) - min[k] + 1).max(1));
-        let volume = dims.iter().try_fold(1i64, |a, &d| a.checked_mul(d));
-        match volume {
-            Some(v) if v <= 1 << 28 => {
-                let mut bits = vec![0u64; (v as usize).div_ceil(64)];
-                for i in indices {
-                    let at = Self::offset(&min, &dims, i).unwrap_or(0);
-                    bits[at / 64] |= 1 << (at % 64);
-                }
-                Occupancy::Dense { min, dims, bits }
-            }
-            _ => Occupancy::Sparse(indices.iter().map(|&i| (pack(i), ())).collect()),
-        }
-    }
-
-    fn offset(min: &[i64; 3], dims: &[i64; 3], i: &[i64; 3]) -> Option<usize> {
-        let r = [0, 1, 2].map(|k| i[k] - min[k]);
-        (0..3).all(|k| r[k] >= 0 && r[k] < dims[k]).then(|| ((r[2] * dims[1] + r[1]) * dims[0] + r[0]) as usize)
-    }
-
-    fn contains(&self, i: &[i64; 3]) -> bool {
-        match self {
-            Occupancy::Dense { min, dims, bits } => {
-                Self::offset(min, dims, i).is_some_and(|at| bits[at / 64] & (1 << (at % 64)) != 0)
-            }
-            Occupancy::Sparse(set) => set.contains_key(&pack(*i)),
-        }
-    }
-}
+/// Largest height of the aggregate \[voxels\] for [`ring_means`].
+const MAX_PLANES: i64 = 1 << 16;
 
 /// The lattice offsets within [`SEARCH_RADIUS`], nearest first, with their lengths in voxels.
 fn offsets_by_distance() -> Vec<([i64; 3], f64)> {
@@ -83,95 +42,184 @@ pub fn keep_inliers(indices: &[[i64; 3]], k: usize, std_ratio: f64) -> Vec<bool>
     if indices.len() <= k {
         return vec![true; indices.len()];
     }
-    let occupancy = Occupancy::new(indices);
-    let offsets = offsets_by_distance();
-    let far = (SEARCH_RADIUS + 1) as f64;
-    let mean_of = |found: usize, sum: f64| (sum + (k - found) as f64 * far) / k as f64;
-    let means: Vec<f64> = match &occupancy {
-        Occupancy::Dense { min, dims, bits } => {
-            // The margin keeps every neighbour inside: plain linear offsets, no bounds tests.
-            // The 26 touching cells are tested one by one; a voxel with fewer
-            // than k of them occupied (a stray, an edge's rim) reads the whole
-            // cube row by row instead, a 7-bit window per row, and counts its
-            // neighbours by squared distance: 49 reads instead of 342 tests.
-            let touching = offsets.iter().take_while(|(_, d)| *d * *d <= 3.0 + 1e-9).count();
-            let linear: Vec<(isize, f64)> = offsets[..touching]
-                .iter()
-                .map(|(o, d)| (((o[2] * dims[1] + o[1]) * dims[0] + o[0]) as isize, *d))
-                .collect();
-            let r = SEARCH_RADIUS;
-            let rows: Vec<(isize, i64)> = (-r..=r)
-                .flat_map(|dz| (-r..=r).map(move |dy| (dz, dy)))
-                .map(|(dz, dy)| (((dz * dims[1] + dy) * dims[0] - r) as isize, dy * dy + dz * dz))
-                .collect();
-            let word = |w: usize| bits.get(w).copied().unwrap_or(0);
-            let window = |first: usize| {
-                let (w, o) = (first / 64, first % 64);
-                let low = word(w) >> o;
-                let high = if o == 0 { 0 } else { word(w + 1) << (64 - o) };
-                (low | high) & ((1 << (2 * r + 1)) - 1)
-            };
-            let max_d2 = (3 * r * r) as usize;
-            indices
-                .iter()
-                .map(|i| {
-                    let at = Occupancy::offset(min, dims, i).unwrap_or(0) as isize;
-                    let (mut found, mut sum) = (0, 0.0);
-                    for &(delta, d) in &linear {
-                        let n = (at + delta) as usize;
-                        if bits[n / 64] & (1 << (n % 64)) != 0 {
-                            found += 1;
-                            sum += d;
-                            if found == k {
-                                return mean_of(found, sum);
-                            }
-                        }
-                    }
-                    let mut by_d2 = [0usize; 28];
-                    for &(start, row_d2) in &rows {
-                        let mut w = window((at + start) as usize);
-                        while w != 0 {
-                            let dx = w.trailing_zeros() as i64 - r;
-                            w &= w - 1;
-                            by_d2[(row_d2 + dx * dx) as usize] += 1;
-                        }
-                    }
-                    by_d2[0] = 0;
-                    let (mut found, mut sum) = (0, 0.0);
-                    for (d2, &count) in by_d2.iter().enumerate().take(max_d2 + 1) {
-                        let take = count.min(k - found);
-                        found += take;
-                        sum += take as f64 * (d2 as f64).sqrt();
-                        if found == k {
-                            break;
-                        }
-                    }
-                    mean_of(found, sum)
-                })
-                .collect()
+    let (mut min, mut max) = ([i64::MAX; 3], [i64::MIN; 3]);
+    for i in indices {
+        for a in 0..3 {
+            min[a] = min[a].min(i[a]);
+            max[a] = max[a].max(i[a]);
         }
-        Occupancy::Sparse(_) => indices
-            .iter()
-            .map(|i| {
-                let (mut found, mut sum) = (0, 0.0);
-                for (o, d) in &offsets {
-                    if occupancy.contains(&[i[0] + o[0], i[1] + o[1], i[2] + o[2]]) {
-                        found += 1;
-                        sum += d;
-                        if found == k {
-                            break;
-                        }
-                    }
-                }
-                mean_of(found, sum)
-            })
-            .collect(),
+    }
+    let r = SEARCH_RADIUS;
+    let extent = |a: usize| max[a].saturating_sub(min[a]).saturating_add(1);
+    // A margin of the search radius round each plane, so that no neighbour test leaves it.
+    let (width, length) = (extent(0).saturating_add(2 * r), extent(1).saturating_add(2 * r));
+    let means = if width.checked_mul(length).is_some_and(|a| a <= MAX_PLANE) && extent(2) <= MAX_PLANES {
+        ring_means(indices, k, min, [width, length, extent(2)])
+    } else {
+        sparse_means(indices, k)
     };
     let n = means.len() as f64;
     let mean = means.iter().sum::<f64>() / n;
     let std = (means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / n).sqrt();
     let limit = mean + std_ratio * std;
     means.iter().map(|&m| m <= limit).collect()
+}
+
+/// The mean distance to `k` neighbours when `found` were within the radius at distances summing to `sum`.
+fn mean_of(k: usize, found: usize, sum: f64) -> f64 {
+    (sum + (k - found) as f64 * (SEARCH_RADIUS + 1) as f64) / k as f64
+}
+
+/// Of neighbours counted by squared distance (`by_d2[d2]`), the nearest `k`
+/// or as many as there are: how many, and their distances' sum.
+fn nearest(k: usize, by_d2: &[usize]) -> (usize, f64) {
+    let (mut found, mut sum) = (0, 0.0);
+    for (d2, &count) in by_d2.iter().enumerate() {
+        let take = count.min(k - found);
+        found += take;
+        sum += take as f64 * (d2 as f64).sqrt();
+        if found == k {
+            break;
+        }
+    }
+    (found, sum)
+}
+
+/// [`keep_inliers`]' mean distances, plane by plane. The voxels are taken
+/// in order of height (a counting sort on z); the occupancy of the 2r + 1
+/// planes a voxel's search reaches is held as bits in a ring of planes,
+/// each `dims[0]` by `dims[1]` with a margin of r, a plane set as the search
+/// rises to it and cleared, bit by bit, as it leaves. So the bits read stay
+/// in cache (seven planes of a 5 x 4 m aggregate are 180 KiB), and nothing
+/// is allocated or cleared for the empty space of the aggregate's box.
+///
+/// The 26 touching cells are tested one by one, nearest first; a voxel with
+/// fewer than k of them occupied (a stray, an edge's rim) reads its whole
+/// cube row by row, a 7-bit window per row, and counts its neighbours by
+/// squared distance: 49 reads instead of 342 tests.
+fn ring_means(indices: &[[i64; 3]], k: usize, min: [i64; 3], dims: [i64; 3]) -> Vec<f64> {
+    let r = SEARCH_RADIUS;
+    let ring = (2 * r + 1) as usize;
+    let plane_words = (dims[0] * dims[1]) as usize / 64 + 1;
+    let mut bits = vec![0u64; ring * plane_words];
+    // Bit of a voxel within its plane.
+    let in_plane = |i: &[i64; 3]| ((i[1] - min[1] + r) * dims[0] + (i[0] - min[0] + r)) as usize;
+    let height = |i: &[i64; 3]| (i[2] - min[2]) as usize;
+    let (order, starts) = counting_order(indices.len(), dims[2] as usize, |n| height(&indices[n]));
+    let plane_base = |z: i64| (z.rem_euclid(ring as i64) as usize) * plane_words * 64;
+    // Sets (or clears) the bits of plane z's voxels in its slot of the ring.
+    let mark = |bits: &mut [u64], z: i64, set: bool| {
+        if !(0..dims[2]).contains(&z) {
+            return;
+        }
+        let base = plane_base(z);
+        for &n in &order[starts[z as usize]..starts[z as usize + 1]] {
+            let at = base + in_plane(&indices[n as usize]);
+            if set {
+                bits[at / 64] |= 1 << (at % 64);
+            } else {
+                bits[at / 64] &= !(1 << (at % 64));
+            }
+        }
+    };
+    let offsets = offsets_by_distance();
+    let touching = offsets.iter().take_while(|(_, d)| *d * *d <= 3.0 + 1e-9).count();
+    // (plane step, offset within the plane, length) of each touching cell, nearest first.
+    let touching: Vec<(i64, isize, f64)> =
+        offsets[..touching].iter().map(|(o, d)| (o[2], (o[1] * dims[0] + o[0]) as isize, *d)).collect();
+    // (plane step, offset of the row's first cell, squared distance of the row) of each row of the cube.
+    let rows: Vec<(i64, isize, usize)> = (-r..=r)
+        .flat_map(|dz| (-r..=r).map(move |dy| (dz, dy)))
+        .map(|(dz, dy)| (dz, (dy * dims[0] - r) as isize, (dy * dy + dz * dz) as usize))
+        .collect();
+    let max_d2 = (3 * r * r) as usize;
+    let mut means = vec![0.0; indices.len()];
+    // Planes z - r ..= z + r are in the ring while plane z is searched.
+    let mut loaded: Option<(i64, i64)> = None;
+    for z in 0..dims[2] {
+        if starts[z as usize] == starts[z as usize + 1] {
+            continue;
+        }
+        let (want_low, want_high) = (z - r, z + r);
+        let (low, high) = loaded.unwrap_or((i64::MAX, i64::MIN));
+        // Cleared before set: a plane leaving and one arriving may share a slot.
+        for p in low..=high {
+            if p < want_low {
+                mark(&mut bits, p, false);
+            }
+        }
+        for p in want_low..=want_high {
+            if p < low || p > high {
+                mark(&mut bits, p, true);
+            }
+        }
+        loaded = Some((want_low, want_high));
+        let word = |w: usize| bits.get(w).copied().unwrap_or(0);
+        // The `len` bits from bit `first` on.
+        let window = |first: isize, len: i64| {
+            let first = first as usize;
+            let (w, o) = (first / 64, first % 64);
+            let low = word(w) >> o;
+            let high = if o == 0 { 0 } else { word(w + 1) << (64 - o) };
+            (low | high) & ((1 << len) - 1)
+        };
+        let bases: Vec<isize> = (-r..=r).map(|dz| plane_base(z + dz) as isize).collect();
+        for &n in &order[starts[z as usize]..starts[z as usize + 1]] {
+            let at = in_plane(&indices[n as usize]) as isize;
+            let (mut found, mut sum) = (0, 0.0);
+            for &(dz, delta, d) in &touching {
+                let b = (bases[(dz + r) as usize] + at + delta) as usize;
+                if bits[b / 64] & (1 << (b % 64)) != 0 {
+                    found += 1;
+                    sum += d;
+                    if found == k {
+                        break;
+                    }
+                }
+            }
+            if found == k {
+                means[n as usize] = mean_of(k, found, sum);
+                continue;
+            }
+            let mut by_d2 = [0usize; 28];
+            for &(dz, start, row_d2) in &rows {
+                let mut w = window(bases[(dz + r) as usize] + at + start, 2 * r + 1);
+                while w != 0 {
+                    let dx = w.trailing_zeros() as usize;
+                    w &= w - 1;
+                    let dx = dx.abs_diff(r as usize);
+                    by_d2[row_d2 + dx * dx] += 1;
+                }
+            }
+            by_d2[0] = 0;
+            let (found, sum) = nearest(k, &by_d2[..=max_d2]);
+            means[n as usize] = mean_of(k, found, sum);
+        }
+    }
+    means
+}
+
+/// [`keep_inliers`]' mean distances through a hash set of the voxels, for
+/// an aggregate too wide for [`ring_means`].
+fn sparse_means(indices: &[[i64; 3]], k: usize) -> Vec<f64> {
+    let set: KeyMap<()> = indices.iter().map(|&i| (pack(i), ())).collect();
+    let offsets = offsets_by_distance();
+    indices
+        .iter()
+        .map(|i| {
+            let (mut found, mut sum) = (0, 0.0);
+            for (o, d) in &offsets {
+                if set.contains_key(&pack([i[0] + o[0], i[1] + o[1], i[2] + o[2]])) {
+                    found += 1;
+                    sum += d;
+                    if found == k {
+                        break;
+                    }
+                }
+            }
+            mean_of(k, found, sum)
+        })
+        .collect()
 }
 
 #[cfg(test)]

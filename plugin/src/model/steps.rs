@@ -15,7 +15,7 @@
 //! the lattice fit (it uses every edge and gives standard errors) and keeps
 //! the differences for comparison.
 
-use super::voxel::KeyMap;
+use super::voxel::{counting_order, floor_index, pack, unpack};
 
 /// One step edge seen in the cross-section.
 #[derive(Clone, Debug, PartialEq)]
@@ -40,33 +40,39 @@ pub struct EdgeCluster {
 /// nosing's depth jump, seen from below), up to a whole step depth back;
 /// the nosing is the front of all that.
 pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize, front_window_m: f64) -> Vec<EdgeCluster> {
-    let key = |s: f64, z: f64| ((s / cell_m).floor() as i64, (z / cell_m).floor() as i64);
-    let mut cells: KeyMap<Vec<usize>> = KeyMap::default();
-    let pack = |(a, b): (i64, i64)| super::voxel::pack([a, b, 0]);
-    for (i, p) in points.iter().enumerate() {
-        cells.entry(pack(key(p[0], p[1]))).or_default().push(i);
-    }
-    let mut seen: KeyMap<()> = KeyMap::default();
+    let cell = |v: f64| floor_index(v / cell_m);
+    // Each point's cell as a packed key (s in the low bits, so key order is
+    // by height, then along the ascent); non-finite points are left out.
+    let keyed: Vec<(u64, u32)> = points
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.iter().all(|c| c.is_finite()))
+        .map(|(i, p)| (pack([cell(p[0]), cell(p[1]), 0]), i as u32))
+        .collect();
+    let (order, cells) = group_by_cell(keyed);
+    let find = |key: u64| cells.binary_search_by_key(&key, |c| c.0).ok();
+    let mut seen = vec![false; cells.len()];
     let mut out = Vec::new();
-    let mut cell_keys: Vec<u64> = cells.keys().copied().collect();
-    cell_keys.sort_unstable();
-    for start in cell_keys.into_iter().map(|k| {
-        let [a, b, _] = super::voxel::unpack(k);
-        (a, b)
-    }) {
-        if seen.insert(pack(start), ()).is_some() {
+    let (mut stack, mut members) = (Vec::new(), Vec::new());
+    let (mut s_values, mut t_values) = (Vec::new(), Vec::new());
+    for start in 0..cells.len() {
+        if seen[start] {
             continue;
         }
-        let (mut stack, mut members) = (vec![start], Vec::new());
-        while let Some((a, b)) = stack.pop() {
-            if let Some(list) = cells.get(&pack((a, b))) {
-                members.extend_from_slice(list);
-            }
+        seen[start] = true;
+        stack.push(start);
+        members.clear();
+        while let Some(c) = stack.pop() {
+            let (key, first, end) = cells[c];
+            members.extend_from_slice(&order[first..end]);
+            let [a, b, _] = unpack(key);
             for da in -1..=1 {
                 for db in -1..=1 {
-                    let n = (a + da, b + db);
-                    if cells.contains_key(&pack(n)) && seen.insert(pack(n), ()).is_none() {
-                        stack.push(n);
+                    if let Some(n) = find(pack([a + da, b + db, 0])) {
+                        if !seen[n] {
+                            seen[n] = true;
+                            stack.push(n);
+                        }
                     }
                 }
             }
@@ -75,16 +81,58 @@ pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize, front
             continue;
         }
         let m = members.len() as f64;
-        let z = members.iter().map(|&i| points[i][1]).sum::<f64>() / m;
-        let s = front(&mut members.iter().map(|&i| points[i][0]).collect::<Vec<f64>>(), front_window_m);
-        let mut t: Vec<f64> = members.iter().map(|&i| points[i][2]).collect();
-        let rank = |q: f64| ((t.len() - 1) as f64 * q).round() as usize;
+        let z = members.iter().map(|&i| points[i as usize][1]).sum::<f64>() / m;
+        s_values.clear();
+        s_values.extend(members.iter().map(|&i| points[i as usize][0]));
+        let s = front(&mut s_values, front_window_m);
+        t_values.clear();
+        t_values.extend(members.iter().map(|&i| points[i as usize][2]));
+        let rank = |q: f64| ((t_values.len() - 1) as f64 * q).round() as usize;
         let (lo, hi) = (rank(0.02), rank(0.98));
-        let t_range = order_statistics(&mut t, lo, hi);
+        let t_range = order_statistics(&mut t_values, lo, hi);
         out.push(EdgeCluster { s, z, t_range, support: members.len() });
     }
     out.sort_by(|a, b| a.z.total_cmp(&b.z));
     out
+}
+
+/// Largest cell box counted densely by [`group_by_cell`]; a larger one is sorted.
+const DENSE_CELLS: i64 = 1 << 20;
+
+/// `(cell key, point)` pairs grouped by cell: the points in key order, and
+/// for each occupied cell, in key order, its key and its range in them.
+/// A counting sort over the cells' bounding box when it is small (the usual
+/// cross-section, a few metres on a side), a comparison sort otherwise.
+fn group_by_cell(mut keyed: Vec<(u64, u32)>) -> (Vec<u32>, Vec<(u64, usize, usize)>) {
+    let (mut lo, mut hi) = ([i64::MAX; 2], [i64::MIN; 2]);
+    for (k, _) in &keyed {
+        let i = unpack(*k);
+        for a in 0..2 {
+            lo[a] = lo[a].min(i[a]);
+            hi[a] = hi[a].max(i[a]);
+        }
+    }
+    let width = hi[0].saturating_sub(lo[0]).saturating_add(1).max(1);
+    let height = hi[1].saturating_sub(lo[1]).saturating_add(1).max(1);
+    if width.checked_mul(height).is_some_and(|area| area <= DENSE_CELLS) {
+        let dense = |k: u64| {
+            let i = unpack(k);
+            ((i[1] - lo[1]) * width + (i[0] - lo[0])) as usize
+        };
+        let (by_cell, _) = counting_order(keyed.len(), (width * height) as usize, |j| dense(keyed[j].0));
+        keyed = by_cell.iter().map(|&j| keyed[j as usize]).collect();
+    } else {
+        keyed.sort_unstable();
+    }
+    let order: Vec<u32> = keyed.iter().map(|(_, i)| *i).collect();
+    let mut cells: Vec<(u64, usize, usize)> = Vec::new();
+    for (n, (k, _)) in keyed.iter().enumerate() {
+        match cells.last_mut() {
+            Some(last) if last.0 == *k => last.2 = n + 1,
+            _ => cells.push((*k, n, n + 1)),
+        }
+    }
+    (order, cells)
 }
 
 /// The front of `values`: among those within `window` above their 5th
