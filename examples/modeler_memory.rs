@@ -1,10 +1,12 @@
 //! Feeds 10,000 observations of one simulated stairway to the tracker and
 //! prints, every 1,000, the aggregate's voxel count and the process's peak
-//! memory: both level off, since the aggregate holds one mean per 1 cm voxel
-//! however many frames arrive (issue 4, "memory stays flat"). The 10,000 are
-//! the detections of 400 simulated frames fed over and over, each time with
-//! fresh 1 cm Gaussian noise on every point, as new frames of the same flight
-//! would bring.
+//! memory (issue 4, "memory stays flat"). Both level off: a voxel holds one
+//! running mean however many points fall in it, and a voxel that no
+//! observation has hit for `prune_after_observations` (100) observations
+//! per point it holds is pruned at the next refit, so the strays of each
+//! frame do not pile up. The 10,000 are the detections of 400 simulated
+//! frames fed over and over, each time with fresh 1 cm Gaussian noise on
+//! every point, as new frames of the same flight would bring.
 //!
 //! Run: `cargo run --release --example modeler_memory`
 

@@ -36,11 +36,19 @@ impl Plane {
 pub fn scatter(points: &[Point3<f64>]) -> (Point3<f64>, Matrix3<f64>) {
     let n = points.len().max(1) as f64;
     let centroid = Point3::from(points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / n);
-    let mut cov = Matrix3::zeros();
+    // The six distinct sums of the symmetric matrix, by hand: nalgebra's
+    // outer product builds and adds all nine per point.
+    let mut s = [0.0f64; 6];
     for p in points {
-        let d = p - centroid;
-        cov += d * d.transpose();
+        let (x, y, z) = (p.x - centroid.x, p.y - centroid.y, p.z - centroid.z);
+        s[0] += x * x;
+        s[1] += x * y;
+        s[2] += x * z;
+        s[3] += y * y;
+        s[4] += y * z;
+        s[5] += z * z;
     }
+    let cov = Matrix3::new(s[0], s[1], s[2], s[1], s[3], s[4], s[2], s[4], s[5]);
     (centroid, cov)
 }
 

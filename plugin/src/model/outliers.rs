@@ -106,6 +106,8 @@ fn ring_means(indices: &[[i64; 3]], k: usize, min: [i64; 3], dims: [i64; 3]) -> 
     let in_plane = |i: &[i64; 3]| ((i[1] - min[1] + r) * dims[0] + (i[0] - min[0] + r)) as usize;
     let height = |i: &[i64; 3]| (i[2] - min[2]) as usize;
     let (order, starts) = counting_order(indices.len(), dims[2] as usize, |n| height(&indices[n]));
+    // Each voxel's bit within its plane, in that order: the passes below read it in sequence.
+    let at_sorted: Vec<u32> = order.iter().map(|&n| in_plane(&indices[n as usize]) as u32).collect();
     let plane_base = |z: i64| (z.rem_euclid(ring as i64) as usize) * plane_words * 64;
     // Sets (or clears) the bits of plane z's voxels in its slot of the ring.
     let mark = |bits: &mut [u64], z: i64, set: bool| {
@@ -113,8 +115,8 @@ fn ring_means(indices: &[[i64; 3]], k: usize, min: [i64; 3], dims: [i64; 3]) -> 
             return;
         }
         let base = plane_base(z);
-        for &n in &order[starts[z as usize]..starts[z as usize + 1]] {
-            let at = base + in_plane(&indices[n as usize]);
+        for &at in &at_sorted[starts[z as usize]..starts[z as usize + 1]] {
+            let at = base + at as usize;
             if set {
                 bits[at / 64] |= 1 << (at % 64);
             } else {
@@ -164,8 +166,8 @@ fn ring_means(indices: &[[i64; 3]], k: usize, min: [i64; 3], dims: [i64; 3]) -> 
             (low | high) & ((1 << len) - 1)
         };
         let bases: Vec<isize> = (-r..=r).map(|dz| plane_base(z + dz) as isize).collect();
-        for &n in &order[starts[z as usize]..starts[z as usize + 1]] {
-            let at = in_plane(&indices[n as usize]) as isize;
+        for j in starts[z as usize]..starts[z as usize + 1] {
+            let (n, at) = (order[j], at_sorted[j] as isize);
             let (mut found, mut sum) = (0, 0.0);
             for &(dz, delta, d) in &touching {
                 let b = (bases[(dz + r) as usize] + at + delta) as usize;

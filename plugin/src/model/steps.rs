@@ -50,6 +50,8 @@ pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize, front
         .map(|(i, p)| (pack([cell(p[0]), cell(p[1]), 0]), i as u32))
         .collect();
     let (order, cells) = group_by_cell(keyed);
+    // The points in cell order, so that a cluster's are read a cell's run at a time.
+    let sorted: Vec<[f64; 3]> = order.iter().map(|&i| points[i as usize]).collect();
     let find = |key: u64| cells.binary_search_by_key(&key, |c| c.0).ok();
     let mut seen = vec![false; cells.len()];
     let mut out = Vec::new();
@@ -61,10 +63,11 @@ pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize, front
         }
         seen[start] = true;
         stack.push(start);
+        // The runs of `sorted` that hold the cluster's points.
         members.clear();
         while let Some(c) = stack.pop() {
             let (key, first, end) = cells[c];
-            members.extend_from_slice(&order[first..end]);
+            members.push(first..end);
             let [a, b, _] = unpack(key);
             for da in -1..=1 {
                 for db in -1..=1 {
@@ -77,20 +80,21 @@ pub fn edge_clusters(points: &[[f64; 3]], cell_m: f64, min_support: usize, front
                 }
             }
         }
-        if members.len() < min_support.max(1) {
+        let support: usize = members.iter().map(|run| run.len()).sum();
+        if support < min_support.max(1) {
             continue;
         }
-        let m = members.len() as f64;
-        let z = members.iter().map(|&i| points[i as usize][1]).sum::<f64>() / m;
+        let of_cluster = || members.iter().flat_map(|run| &sorted[run.clone()]);
+        let z = of_cluster().map(|p| p[1]).sum::<f64>() / support as f64;
         s_values.clear();
-        s_values.extend(members.iter().map(|&i| points[i as usize][0]));
+        s_values.extend(of_cluster().map(|p| p[0]));
         let s = front(&mut s_values, front_window_m);
         t_values.clear();
-        t_values.extend(members.iter().map(|&i| points[i as usize][2]));
+        t_values.extend(of_cluster().map(|p| p[2]));
         let rank = |q: f64| ((t_values.len() - 1) as f64 * q).round() as usize;
         let (lo, hi) = (rank(0.02), rank(0.98));
         let t_range = order_statistics(&mut t_values, lo, hi);
-        out.push(EdgeCluster { s, z, t_range, support: members.len() });
+        out.push(EdgeCluster { s, z, t_range, support });
     }
     out.sort_by(|a, b| a.z.total_cmp(&b.z));
     out
