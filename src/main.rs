@@ -128,6 +128,9 @@ enum SimFormat {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
+    if !matches!(cli.command, Some(Command::Node(_) | Command::Fleet(_) | Command::Run(_))) {
+        quit_on_closed_stdout();
+    }
     match cli.command {
         Some(Command::Sim(args)) => sim(&args),
         Some(Command::Detect(args)) => detect::run(&args),
@@ -139,6 +142,21 @@ fn main() -> Result<()> {
         Some(Command::Octomap(command)) => octomap_cmd::run(&command),
         Some(Command::Demo { out }) => demo(&out),
         None => demo(Path::new("out/demo")),
+    }
+}
+
+/// Lets a closed standard output (`stairway detect REC | head`) end the
+/// process quietly, as it ends other Unix tools, where `println!` would
+/// panic. Rust ignores SIGPIPE so that a socket whose peer has gone is an
+/// error to handle, not a signal that kills: the node, the fleet and `run`
+/// (which may publish) talk to sockets, so they keep Rust's way.
+#[allow(unsafe_code)]
+fn quit_on_closed_stdout() {
+    #[cfg(unix)]
+    // SAFETY: `signal` with SIG_DFL only restores the default disposition;
+    // no handler runs, and no thread has started yet.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 

@@ -44,3 +44,30 @@ fn sim_writes_a_tum_folder_that_reads_back() {
     assert!(Path::new(&out).join("intrinsics.json").exists());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn a_closed_stdout_ends_detect_quietly() {
+    use std::process::Stdio;
+    let out = super::scratch("sim-pipe");
+    let _ = std::fs::remove_dir_all(&out);
+    let status = Command::new(env!("CARGO_BIN_EXE_stairway"))
+        .args(["sim", "maps/paper-trials/davis-hall-front.toml", "--frames", "30", "--seed", "3", "--out"])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .status()
+        .expect("stairway runs");
+    assert!(status.success());
+    // `stairway detect REC | head -0`: the reading end closed before the first line is written.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_stairway"))
+        .arg("detect")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("stairway runs");
+    drop(child.stdout.take());
+    let output = child.wait_with_output().expect("it ends");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_ne!(output.status.code(), Some(101), "{stderr}");
+}
