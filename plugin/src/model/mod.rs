@@ -176,7 +176,7 @@ pub enum WidthSource {
     /// The aggregate's extent across the flight (the widest edges, 2nd to 98th percentile).
     #[default]
     Aggregate,
-    /// The 90th percentile of each observation's longest edge (see [`EdgeLengths`]).
+    /// The most common length of each observation's longest edge (see [`EdgeLengths::mode_width`]).
     EdgeLengths,
 }
 
@@ -273,8 +273,12 @@ pub struct Stairway {
 /// copies shifted across the flight as well as along it, so its extent
 /// grows with the drift; one frame's edge is rigid. A frame that sees an
 /// edge whole gives the width; frames nearer the flight see edges cut by
-/// the image. The width is their 90th percentile: the edges seen whole,
-/// less one in ten for a line that ran past an end.
+/// the image, and a line that runs on past an end gives more. The width is
+/// the densest 2.5 cm of the lengths ([`EdgeLengths::mode_width`]). Until
+/// session 7 it was their 90th percentile, which sat on the tail of the
+/// lines that ran past the ends whenever more than one frame in ten did:
+/// in the two-floor office run, 3.8 and 4.8 cm over the truth, where the
+/// densest stretch is within 0.8 cm.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct EdgeLengths {
     bins: std::collections::BTreeMap<u32, u32>,
@@ -307,6 +311,39 @@ impl EdgeLengths {
     pub fn is_empty(&self) -> bool {
         self.count == 0
     }
+
+    /// The width and its standard error \[m\]: the median of the lengths in
+    /// the densest stretch of [`Self::MODE_BINS`] bins, and half their
+    /// interquartile range. Frames that see an edge whole agree on its
+    /// length; frames that see it cut give less, each by its own amount,
+    /// and lines that run on past an end give more: the whole views are
+    /// the densest stretch.
+    pub fn mode_width(&self) -> Option<(f64, f64)> {
+        let stretch = |start: u32| self.bins.range(start..start.saturating_add(Self::MODE_BINS));
+        let mut best: Option<(u32, u64)> = None;
+        for &start in self.bins.keys() {
+            let n: u64 = stretch(start).map(|(_, &n)| u64::from(n)).sum();
+            if best.is_none_or(|(_, most)| n > most) {
+                best = Some((start, n));
+            }
+        }
+        let (start, total) = best?;
+        let at = |q: f64| {
+            let target = (total.saturating_sub(1) as f64 * q).round() as u64;
+            let mut seen = 0u64;
+            stretch(start)
+                .find(|(_, &n)| {
+                    seen += u64::from(n);
+                    seen > target
+                })
+                .map(|(&k, _)| (f64::from(k) + 0.5) * Self::BIN_M)
+        };
+        let (w, lo, hi) = (at(0.5)?, at(0.25)?, at(0.75)?);
+        Some((w, ((hi - lo) / 2.0).max(Self::BIN_M)))
+    }
+
+    /// Bins of [`Self::mode_width`]'s stretch: 2.5 cm.
+    pub const MODE_BINS: u32 = 5;
 
     /// The `q` quantile \[m\] (bin centre), if any length is recorded.
     pub fn quantile(&self, q: f64) -> Option<f64> {
@@ -526,12 +563,9 @@ impl StairwayTracker {
         let fitted = fit_model(&s.grid, s.floor_z(), &config, s.id as u64);
         let Some(mut model) = fitted else { return };
         if s.lengths.len() >= MIN_WIDTH_OBSERVATIONS {
-            if let (Some(w), Some(lo), Some(hi)) =
-                (s.lengths.quantile(0.9), s.lengths.quantile(0.8), s.lengths.quantile(0.95))
-            {
+            if let Some((w, se)) = s.lengths.mode_width() {
                 model.size_m[1] = w;
-                // Half the spread of the frames that see the edges nearly whole.
-                model.std_error.width_m = ((hi - lo) / 2.0).max(EdgeLengths::BIN_M);
+                model.std_error.width_m = se;
                 model.width_source = WidthSource::EdgeLengths;
             }
         }
@@ -846,6 +880,29 @@ mod tests {
         let p90 = lengths.quantile(0.9).unwrap();
         assert!((p90 - 1.2).abs() <= 0.005, "p90 {p90}");
         assert!(EdgeLengths::default().quantile(0.9).is_none());
+        assert!(EdgeLengths::default().mode_width().is_none());
+    }
+
+    #[test]
+    fn the_width_is_the_whole_views_not_the_cut_ones_or_those_running_past() {
+        let mut rng = Pcg64Mcg::seed_from_u64(4);
+        let noise = Normal::new(0.0, 0.01).unwrap();
+        let mut lengths = EdgeLengths::default();
+        for k in 0..1000 {
+            lengths.add(match k % 10 {
+                // Three in ten see the 1.20 m edge whole, with 1 cm of noise.
+                0..=2 => 1.2 + noise.sample(&mut rng),
+                // Two in ten have a line that runs on 5-25 cm past an end.
+                3 | 4 => 1.2 + rng.random_range(0.05..0.25),
+                // The rest see it cut by the image.
+                _ => rng.random_range(0.3..1.15),
+            });
+        }
+        let (w, se) = lengths.mode_width().unwrap();
+        assert!((w - 1.2).abs() <= 0.006, "width {w}");
+        assert!(se < 0.02, "se {se}");
+        let p90 = lengths.quantile(0.9).unwrap();
+        assert!(p90 > 1.3, "the 90th percentile sits in the tail: {p90}");
     }
 
     #[test]
