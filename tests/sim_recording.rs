@@ -6,16 +6,31 @@ use std::process::Command;
 use stairway::record::TruthFile;
 use stairway::tum::TumRecording;
 
-#[test]
-fn sim_writes_a_tum_folder_that_reads_back() {
-    let out = super::scratch("sim-test");
+/// `stairway sim` of Davis Hall Front (seed 3), `frames` frames into a fresh scratch folder `name`.
+fn simulate_davis_hall_front(name: &str, frames: usize) -> std::path::PathBuf {
+    let out = super::scratch(name);
     let _ = std::fs::remove_dir_all(&out);
     let status = Command::new(env!("CARGO_BIN_EXE_stairway"))
-        .args(["sim", "maps/paper-trials/davis-hall-front.toml", "--frames", "45", "--seed", "3", "--out"])
+        .args([
+            "sim",
+            "maps/paper-trials/davis-hall-front.toml",
+            "--frames",
+            &frames.to_string(),
+            "--seed",
+            "3",
+            "--out",
+        ])
         .arg(&out)
+        .stdout(std::process::Stdio::null())
         .status()
         .expect("stairway runs");
     assert!(status.success());
+    out
+}
+
+#[test]
+fn sim_writes_a_tum_folder_that_reads_back() {
+    let out = simulate_davis_hall_front("sim-test", 45);
     let rec = TumRecording::open(&out).expect("reads back");
     assert_eq!(rec.frames.len(), 45);
     assert_eq!(rec.groundtruth.len(), 45);
@@ -48,15 +63,7 @@ fn sim_writes_a_tum_folder_that_reads_back() {
 #[test]
 fn a_closed_stdout_ends_detect_quietly() {
     use std::process::Stdio;
-    let out = super::scratch("sim-pipe");
-    let _ = std::fs::remove_dir_all(&out);
-    let status = Command::new(env!("CARGO_BIN_EXE_stairway"))
-        .args(["sim", "maps/paper-trials/davis-hall-front.toml", "--frames", "30", "--seed", "3", "--out"])
-        .arg(&out)
-        .stdout(Stdio::null())
-        .status()
-        .expect("stairway runs");
-    assert!(status.success());
+    let out = simulate_davis_hall_front("sim-pipe", 30);
     // `stairway detect REC | head -0`: the reading end closed before the first line is written.
     let mut child = Command::new(env!("CARGO_BIN_EXE_stairway"))
         .arg("detect")
@@ -70,4 +77,5 @@ fn a_closed_stdout_ends_detect_quietly() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert_ne!(output.status.code(), Some(101), "{stderr}");
+    let _ = std::fs::remove_dir_all(&out);
 }

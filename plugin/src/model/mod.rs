@@ -328,16 +328,7 @@ impl EdgeLengths {
             }
         }
         let (start, total) = best?;
-        let at = |q: f64| {
-            let target = (total.saturating_sub(1) as f64 * q).round() as u64;
-            let mut seen = 0u64;
-            stretch(start)
-                .find(|(_, &n)| {
-                    seen += u64::from(n);
-                    seen > target
-                })
-                .map(|(&k, _)| (f64::from(k) + 0.5) * Self::BIN_M)
-        };
+        let at = |q: f64| Self::quantile_of(stretch(start), total, q);
         let (w, lo, hi) = (at(0.5)?, at(0.25)?, at(0.75)?);
         Some((w, ((hi - lo) / 2.0).max(Self::BIN_M)))
     }
@@ -347,15 +338,19 @@ impl EdgeLengths {
 
     /// The `q` quantile \[m\] (bin centre), if any length is recorded.
     pub fn quantile(&self, q: f64) -> Option<f64> {
-        let target = ((self.count.saturating_sub(1)) as f64 * q.clamp(0.0, 1.0)).round() as u64;
+        Self::quantile_of(&self.bins, self.count, q)
+    }
+
+    /// The `q` quantile \[m\] (bin centre) of `bins` (in order), which hold `total` lengths.
+    fn quantile_of<'a>(bins: impl IntoIterator<Item = (&'a u32, &'a u32)>, total: u64, q: f64) -> Option<f64> {
+        let target = (total.saturating_sub(1) as f64 * q.clamp(0.0, 1.0)).round() as u64;
         let mut seen = 0u64;
-        for (&k, &n) in &self.bins {
-            seen += u64::from(n);
-            if seen > target {
-                return Some((f64::from(k) + 0.5) * Self::BIN_M);
-            }
-        }
-        None
+        bins.into_iter()
+            .find(|(_, &n)| {
+                seen += u64::from(n);
+                seen > target
+            })
+            .map(|(&k, _)| (f64::from(k) + 0.5) * Self::BIN_M)
     }
 }
 
@@ -573,10 +568,10 @@ impl StairwayTracker {
         model.observations = s.observations;
         s.history.push([model.step_height_m, model.step_depth_m, model.width_m(), model.pitch_deg]);
         let n = config.converge_refits.max(1);
-        // Only the last n refits are ever read.
+        // Only the last n refits are ever read: the history keeps no more.
         let excess = s.history.len().saturating_sub(n);
         s.history.drain(..excess);
-        let recent = &s.history[s.history.len().saturating_sub(n)..];
+        let recent = &s.history[..];
         let spread = |k: usize| {
             let (lo, hi) =
                 recent.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| (a.min(h[k]), b.max(h[k])));
