@@ -22,6 +22,7 @@ pub struct HoleScratch {
 /// window, or NaN when they carry less than half the window's weight. So an
 /// isolated dropout is filled from its neighbours instead of blanking every
 /// filter window that touches it, and only real holes stay holes.
+#[inline(always)]
 pub fn smooth_with_holes(input: &[f32], w: usize, h: usize, scratch: &mut HoleScratch, out: &mut Vec<f32>) {
     const R: usize = 2;
     let HoleScratch { numerator, weight, row_value, row_valid } = scratch;
@@ -77,6 +78,7 @@ pub fn smooth_with_holes(input: &[f32], w: usize, h: usize, scratch: &mut HoleSc
 }
 
 /// The central vertical difference `(f[v+1] - f[v-1]) / 2` of a w x h image; NaN on the first and last rows.
+#[inline(always)]
 pub fn vertical_derivative(input: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
     out.resize(w * h, f32::NAN);
     if h < 3 || input.len() != w * h {
@@ -108,6 +110,7 @@ pub struct Buffers<'a> {
 /// (1 = edge), and the indices of the edge pixels into `found`. Gradient
 /// magnitudes are Sobel / 8, in image units per pixel; `low` and `high` are
 /// the hysteresis thresholds in those units.
+#[inline(always)]
 pub fn canny(
     image: &[f32],
     w: usize,

@@ -39,6 +39,13 @@ pub struct HoughParams {
 }
 
 const THETAS: usize = 180;
+/// 1 in the fixed point of the votes' rho: 14 bits of fraction, so that
+/// `u cos + v sin + w` fits an i32 for images up to [`MAX_SIDE`] px, and
+/// is off from the float by at most 0.1 px for a 1,280 x 960 image.
+const ONE: i32 = 1 << 14;
+const SHIFT: u32 = 14;
+/// The widest and tallest image the transform takes \[px\]; a larger one gives no segments.
+pub const MAX_SIDE: usize = 40_000;
 /// Mask value of an edge pixel whose votes are in the accumulator.
 const VOTED: u8 = 2;
 
@@ -49,6 +56,11 @@ pub struct Hough {
     accumulator: Vec<u8>,
     cos: Vec<f32>,
     sin: Vec<f32>,
+    /// `cos` and `sin` in fixed point, [`ONE`] = 1, for the votes' integer arithmetic.
+    cos_fixed: Vec<i32>,
+    sin_fixed: Vec<i32>,
+    /// Where each angle's row of the accumulator starts.
+    base: Vec<u32>,
     normals: Vec<u8>,
     window: usize,
     offset: f32,
@@ -64,8 +76,45 @@ impl Hough {
     /// degrees below 90), a pixel votes only for the angles within the window
     /// of its own normal (O'Gorman and Clowes' gradient-directed voting),
     /// which cuts the votes by `180 / (2 window + 1)` and the spurious peaks
-    /// with them; without, it votes at every angle.
+    /// with them; without, it votes at every angle. An image wider or taller
+    /// than [`MAX_SIDE`] gives none.
+    #[allow(unsafe_code)]
     pub fn segments(
+        &mut self,
+        edges: &mut [u8],
+        pixels: &[u32],
+        normals: Option<(&[u8], u32)>,
+        size: (usize, usize),
+        params: &HoughParams,
+        out: &mut Vec<Segment>,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: `segments_avx2` requires AVX2 alone, which this CPU has (checked just above).
+            unsafe { self.segments_avx2(edges, pixels, normals, size, params, out) };
+            return;
+        }
+        self.segments_body(edges, pixels, normals, size, params, out);
+    }
+
+    /// [`Self::segments`] compiled for AVX2 (the vote's bins are computed
+    /// eight at a time); without FMA, so that both give the same segments.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn segments_avx2(
+        &mut self,
+        edges: &mut [u8],
+        pixels: &[u32],
+        normals: Option<(&[u8], u32)>,
+        size: (usize, usize),
+        params: &HoughParams,
+        out: &mut Vec<Segment>,
+    ) {
+        self.segments_body(edges, pixels, normals, size, params, out);
+    }
+
+    #[inline(always)]
+    fn segments_body(
         &mut self,
         edges: &mut [u8],
         pixels: &[u32],
@@ -75,13 +124,23 @@ impl Hough {
         out: &mut Vec<Segment>,
     ) {
         out.clear();
+        if w > MAX_SIDE || h > MAX_SIDE {
+            return;
+        }
         if self.cos.len() != THETAS {
             self.cos = (0..THETAS).map(|t| (t as f32).to_radians().cos()).collect();
             self.sin = (0..THETAS).map(|t| (t as f32).to_radians().sin()).collect();
+            let fixed = |x: &f32| (x * ONE as f32).round() as i32;
+            self.cos_fixed = self.cos.iter().map(fixed).collect();
+            self.sin_fixed = self.sin.iter().map(fixed).collect();
         }
         // rho = u cos + v sin lies in (-w, diagonal) for theta in [0, 180).
         let offset = w as f32;
-        self.rhos = w + (w as f32).hypot(h as f32).ceil() as usize + 2;
+        let rhos = w + (w as f32).hypot(h as f32).ceil() as usize + 2;
+        if rhos != self.rhos || self.base.len() != THETAS {
+            self.rhos = rhos;
+            self.base = (0..THETAS).map(|t| (t * rhos) as u32).collect();
+        }
         self.offset = offset;
         self.window = THETAS / 2;
         if let Some((normals, window_deg)) = normals.filter(|n| n.0.len() == pixels.len() && n.1 < 90) {
@@ -121,31 +180,54 @@ impl Hough {
     }
 
     /// Adds (or withdraws) the votes of pixel `(u, v)`: at every angle, or
-    /// within `window` of its edge normal. Returns the most voted angle and its votes.
+    /// within `window` of its edge normal. Returns the most voted angle and
+    /// its votes (after adding; `(0, 0)` after withdrawing).
+    #[inline(always)]
     fn vote(&mut self, u: f32, v: f32, normal: Option<usize>, add: bool) -> (usize, u8) {
-        let offset = self.offset;
         let (first, count) = match normal {
             Some(n) => (n + THETAS - self.window, 2 * self.window + 1),
             None => (0, THETAS),
         };
-        let (mut best, mut best_votes) = (0, 0u8);
-        for j in 0..count {
-            let t = (first + j) % THETAS;
-            let r = (u * self.cos[t] + v * self.sin[t] + offset + 0.5) as i32 as usize;
-            let bin = &mut self.accumulator[t * self.rhos + r];
-            *bin = if add { bin.saturating_add(1) } else { bin.saturating_sub(1) };
-            if *bin > best_votes {
-                best_votes = *bin;
-                best = t;
+        // The bins first, in a loop with no stores to the accumulator (it vectorises), then
+        // the counts, one byte each, with the maximum kept without a branch.
+        let mut bins = [0u32; THETAS];
+        // rho + offset + 0.5 in fixed point, floored by the shift (it is never negative).
+        let (u, v) = (u as i32, v as i32);
+        let shift = self.offset as i32 * ONE + ONE / 2;
+        let (cos, sin, base) = (&self.cos_fixed[..THETAS], &self.sin_fixed[..THETAS], &self.base[..THETAS]);
+        if count == THETAS {
+            for (((b, &c), &s), &row) in bins.iter_mut().zip(cos).zip(sin).zip(base) {
+                *b = row + ((u * c + v * s + shift) >> SHIFT) as u32;
+            }
+        } else {
+            for (j, b) in bins[..count].iter_mut().enumerate() {
+                let t = (first + j) % THETAS;
+                *b = base[t] + ((u * cos[t] + v * sin[t] + shift) >> SHIFT) as u32;
             }
         }
-        (best, best_votes)
+        let accumulator = &mut self.accumulator;
+        if !add {
+            for &b in &bins[..count] {
+                let bin = &mut accumulator[b as usize];
+                *bin = bin.saturating_sub(1);
+            }
+            return (0, 0);
+        }
+        let (mut best, mut best_votes) = (0, 0u8);
+        for (j, &b) in bins[..count].iter().enumerate() {
+            let bin = &mut accumulator[b as usize];
+            *bin = bin.saturating_add(1);
+            best = if *bin > best_votes { j } else { best };
+            best_votes = best_votes.max(*bin);
+        }
+        ((first + best) % THETAS, best_votes)
     }
 
     /// Follows the line through `start` with direction `dir` both ways
     /// (refining the direction from the pixels found), clears its pixels,
     /// withdraws their votes, and returns it if long enough.
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     fn follow(
         &mut self,
         edges: &mut [u8],
@@ -182,6 +264,7 @@ impl Hough {
 
 /// Edge pixels within one pixel of the line through `start` along `dir`,
 /// walking both ways until a gap longer than `max_gap` or the border.
+#[inline(always)]
 fn walk(
     edges: &[u8],
     w: usize,
@@ -204,10 +287,14 @@ fn walk(
             }
             let mut hit = false;
             for d in [0.0f32, -1.0, 1.0] {
-                let (xi, yi) = ((x + d * normal.0).round(), (y + d * normal.1).round());
-                if xi >= 0.0 && yi >= 0.0 && xi < w as f32 && yi < h as f32 && edges[yi as usize * w + xi as usize] != 0
+                let (xi, yi) = (nearest(x + d * normal.0), nearest(y + d * normal.1));
+                if xi >= 0
+                    && yi >= 0
+                    && (xi as usize) < w
+                    && (yi as usize) < h
+                    && edges[yi as usize * w + xi as usize] != 0
                 {
-                    found.push((xi, yi));
+                    found.push((xi as f32, yi as f32));
                     hit = true;
                 }
             }
@@ -222,6 +309,14 @@ fn walk(
             t += 1.0;
         }
     }
+}
+
+/// The integer nearest to `x`, halves up: `floor(x + 0.5)` without the
+/// library call that `round` is on the baseline x86-64 target.
+fn nearest(x: f32) -> i32 {
+    let y = x + 0.5;
+    let i = y as i32;
+    i - i32::from((i as f32) > y)
 }
 
 /// Principal direction of a pixel set.

@@ -70,14 +70,24 @@ pub fn direction_groups(angles_deg: &[f64], bin_deg: f64) -> Vec<Vec<usize>> {
         .collect()
 }
 
-/// Alg. 1 line 5 (second part): the largest set of lines whose extents
-/// along the edge direction (`[lo, hi]` each) overlap one common line's, as
-/// step edges stacked one above the other do. Returns their indices.
-pub fn stacked_set(extents: &[(f64, f64)]) -> Vec<usize> {
+/// Alg. 1 line 5 (second part): the sets of lines whose extents along the
+/// edge direction (`[lo, hi]` each) overlap one common line's, as step
+/// edges stacked one above the other do; one set per line, duplicates
+/// dropped, largest first (ties in line order). The paper keeps the
+/// largest alone; the caller judges each as a flight, because a short
+/// flight beside a textured wall loses the count to the wall's lines.
+pub fn stacked_sets(extents: &[(f64, f64)]) -> Vec<Vec<usize>> {
     let overlaps = |a: (f64, f64), b: (f64, f64)| a.0.max(b.0) < a.1.min(b.1);
-    let count = |i: usize| extents.iter().filter(|&&o| overlaps(extents[i], o)).count();
-    let Some(best) = (0..extents.len()).max_by_key(|&i| count(i)) else { return Vec::new() };
-    (0..extents.len()).filter(|&i| overlaps(extents[best], extents[i])).collect()
+    let mut sets: Vec<Vec<usize>> = Vec::with_capacity(extents.len());
+    for &e in extents {
+        let set: Vec<usize> = (0..extents.len()).filter(|&i| overlaps(e, extents[i])).collect();
+        if !set.is_empty() && !sets.contains(&set) {
+            sets.push(set);
+        }
+    }
+    // Stable: equal sizes keep line order.
+    sets.sort_by_key(|s| std::cmp::Reverse(s.len()));
+    sets
 }
 
 /// Bounding box `[u_min, v_min, u_max, v_max]` of segments \[px\].
@@ -119,9 +129,13 @@ mod tests {
     }
 
     #[test]
-    fn the_stacked_set_drops_lines_beside_it() {
-        let extents = [(0.1, 1.0), (0.2, 0.9), (0.3, 0.8), (2.0, 2.6)];
-        assert_eq!(stacked_set(&extents), vec![0, 1, 2]);
+    fn stacked_sets_drop_lines_beside_them() {
+        let extents = [(0.1, 1.0), (0.2, 0.9), (0.3, 0.8), (2.0, 2.6), (2.1, 2.5)];
+        assert_eq!(stacked_sets(&extents), vec![vec![0, 1, 2], vec![3, 4]]);
+        // A line that bridges two stacks gives a set of its own, with both.
+        let extents = [(0.0, 1.0), (0.1, 0.9), (0.8, 2.2), (2.0, 3.0)];
+        assert_eq!(stacked_sets(&extents), vec![vec![0, 1, 2, 3], vec![0, 1, 2], vec![2, 3]]);
+        assert!(stacked_sets(&[]).is_empty());
         let segments = [seg([10.0, 0.0], [100.0, 0.0]), seg([30.0, 40.0], [80.0, 42.0])];
         assert_eq!(bounding_box(&segments), [10.0, 0.0, 100.0, 42.0]);
     }

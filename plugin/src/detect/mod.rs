@@ -343,24 +343,32 @@ impl StairEdgeDetector {
             .filter(|e| e.direction.dot(&up).abs() <= tilt_limit && e.projects_onto_its_segment(camera))
             .collect();
         merge_same_edges(&mut edges, c.same_edge_m);
-        // The slope histogram, then the largest stack: every direction bin's
-        // lines are stacked, and the bin with the largest stack wins (ties:
-        // the most populated bin, which comes first). The paper keeps the
-        // most populated bin alone, which loses a short flight to two long
-        // wall-floor lines.
+        // The slope histogram, then the stacks: in every direction bin, each
+        // set of lines that overlap one line along the bin's direction, and
+        // the longest flight (`step_chain`) among them all wins (ties: the
+        // larger stack, then the most populated bin, which comes first). The
+        // paper keeps the most populated bin's largest stack alone, which
+        // loses a short flight to two long wall-floor lines, or to the
+        // lines of a textured wall beside it.
         let directions: Vec<f64> = edges.iter().map(|e| ground.azimuth_deg(&e.direction)).collect();
         let mut best: Vec<usize> = Vec::new();
         for group in lines::direction_groups(&directions, c.direction_bin_deg) {
             let along = group.iter().map(|&i| &edges[i]).max_by(|a, b| a.length_m().total_cmp(&b.length_m()));
             let Some(along) = along.map(|e| e.direction) else { continue };
             let extents: Vec<(f64, f64)> = group.iter().map(|&i| edges[i].extent_along(&along)).collect();
-            let stack: Vec<usize> = lines::stacked_set(&extents).into_iter().map(|j| group[j]).collect();
-            if stack.len() > best.len() {
-                best = stack;
+            for stack in lines::stacked_sets(&extents) {
+                // Largest first: a stack no larger than the best flight cannot beat it.
+                if stack.len() <= best.len() {
+                    break;
+                }
+                let members: Vec<usize> = stack.into_iter().map(|j| group[j]).collect();
+                let chain = step_chain(&edges, &members, &up, c);
+                if chain.len() > best.len() {
+                    best = chain;
+                }
             }
         }
-        let kept: Vec<Edge3> = best.into_iter().map(|i| std::mem::take(&mut edges[i])).collect();
-        let mut kept = step_chain(kept, &up, c);
+        let mut kept: Vec<Edge3> = best.into_iter().map(|i| std::mem::take(&mut edges[i])).collect();
         self.stages.kept.extend(kept.iter().map(|e| e.image));
         if kept.len() < c.min_lines {
             self.rejection = Some(Rejection::TooFewLines { lines: kept.len() });
@@ -378,7 +386,32 @@ impl StairEdgeDetector {
     /// Alg. 1 lines 2-3: Canny on the vertical derivative of smoothed inverse
     /// depth, then the boundary edges removed. Leaves the mask in `edges`
     /// and its pixels in `found`.
+    ///
+    /// On x86-64 CPUs with AVX2 the per-pixel loops are compiled a second
+    /// time for it, twice as wide as the baseline's SSE2, and chosen at run
+    /// time. Without FMA, which would round differently: both give the same
+    /// bits.
+    #[allow(unsafe_code)]
     fn prepare(&mut self, depth: &DepthImage, w: usize, h: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: `prepare_avx2` requires AVX2 alone, which this CPU has (checked just above).
+            unsafe { self.prepare_avx2(depth, w, h) };
+            return;
+        }
+        self.prepare_pixels(depth, w, h);
+    }
+
+    /// [`Self::prepare_pixels`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn prepare_avx2(&mut self, depth: &DepthImage, w: usize, h: usize) {
+        self.prepare_pixels(depth, w, h);
+    }
+
+    /// Inlined into both [`Self::prepare`] and [`Self::prepare_avx2`], with the filters it calls.
+    #[inline(always)]
+    fn prepare_pixels(&mut self, depth: &DepthImage, w: usize, h: usize) {
         self.inverse.clear();
         self.inverse.extend(depth.data().iter().map(|&z| if is_valid(z) { 1.0 / z } else { f32::NAN }));
         canny::smooth_with_holes(&self.inverse, w, h, &mut self.holes, &mut self.smooth);
@@ -506,17 +539,18 @@ impl Edge3 {
     }
 }
 
-/// The edges that form a flight: the longest chain in which each edge,
+/// The edges of `members` (indices into `edges`) that form a flight: the longest chain in which each edge,
 /// from the bottom, lies higher by `min_rise_m..=max_rise_m` and farther
 /// (along the ground direction across the edges) by `min_run_m..=max_run_m`
 /// than the one before, as step nosings do. Lines stacked in a vertical
 /// plane (a railing's bars, a shelf's boards, the two edges of one bar) or
 /// one behind the other at one height form no such chain. Both directions
-/// across the edges are tried. Returned top first.
-fn step_chain(edges: Vec<Edge3>, up: &Vector3<f64>, c: &DetectorConfig) -> Vec<Edge3> {
-    let Some(longest) = edges.iter().max_by(|a, b| a.length_m().total_cmp(&b.length_m())) else { return edges };
+/// across the edges are tried. Returned as indices, top first.
+fn step_chain(edges: &[Edge3], members: &[usize], up: &Vector3<f64>, c: &DetectorConfig) -> Vec<usize> {
+    let longest = members.iter().map(|&i| &edges[i]).max_by(|a, b| a.length_m().total_cmp(&b.length_m()));
+    let Some(longest) = longest else { return Vec::new() };
     let Some(across) = up.cross(&longest.direction).try_normalize(1e-9) else { return Vec::new() };
-    let mut order: Vec<usize> = (0..edges.len()).collect();
+    let mut order: Vec<usize> = members.to_vec();
     let height = |i: usize| edges[i].centroid.coords.dot(up);
     order.sort_by(|&a, &b| height(a).total_cmp(&height(b)));
     let mut best: Vec<usize> = Vec::new();
@@ -550,8 +584,7 @@ fn step_chain(edges: Vec<Edge3>, up: &Vector3<f64>, c: &DetectorConfig) -> Vec<E
             }
         }
     }
-    let mut edges: Vec<Option<Edge3>> = edges.into_iter().map(Some).collect();
-    best.iter().filter_map(|&i| edges[i].take()).collect()
+    best
 }
 
 /// Centroid and principal direction of a point set.
