@@ -51,14 +51,18 @@ fn run(map: &str, stride: usize, max_frames: usize) -> Rates {
     rates
 }
 
-/// The issue asks for 95 %; the detector reaches 92-94 % (the misses are
-/// flights 3.5-4.5 m away, where the Kinect's depth step is 4-6 cm and a
-/// riser's edges drown in it). This holds the line at what is reached.
-const DETECTION_FLOOR: f64 = 0.90;
+/// The issue's target: a detection in 95 % of the frames that show three
+/// edges, over the five trials together.
+const DETECTION_TARGET: f64 = 0.95;
+/// And no single trial below this (they reach 95.1-96.9 %; the misses are
+/// flights 3.5-4.5 m away seen through a narrow opening, where the Kinect's
+/// depth step is 4-6 cm and one of three or four short edges breaks up).
+const TRIAL_FLOOR: f64 = 0.93;
 
 #[test]
-fn paper_trials_are_detected_in_most_frames_that_show_three_edges() {
+fn paper_trials_are_detected_in_95_percent_of_the_frames_that_show_three_edges() {
     let mut failures = Vec::new();
+    let (mut qualifying, mut detected) = (0, 0);
     for trial in ["building1-front", "building1-rear", "building3", "davis-hall-front", "davis-hall-rear"] {
         let r = run(&format!("maps/paper-trials/{trial}.toml"), 3, 900);
         let rate = r.detected as f64 / r.qualifying.max(1) as f64;
@@ -70,12 +74,18 @@ fn paper_trials_are_detected_in_most_frames_that_show_three_edges() {
             r.any,
             r.frames
         );
+        (qualifying, detected) = (qualifying + r.qualifying, detected + r.detected);
         if r.qualifying < 50 {
             failures.push(format!("{trial}: only {} frames show three edges", r.qualifying));
         }
-        if rate < DETECTION_FLOOR {
+        if rate < TRIAL_FLOOR {
             failures.push(format!("{trial}: {:.1} % detected", 100.0 * rate));
         }
+    }
+    let rate = detected as f64 / qualifying.max(1) as f64;
+    println!("all trials: {detected} of {qualifying} qualifying frames detected ({:.1} %)", 100.0 * rate);
+    if rate < DETECTION_TARGET {
+        failures.push(format!("all trials: {:.1} % detected", 100.0 * rate));
     }
     assert!(failures.is_empty(), "{failures:?}");
 }

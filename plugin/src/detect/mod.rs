@@ -654,7 +654,9 @@ fn overlap_window(kept: &[Segment]) -> (f32, f32) {
 
 /// Alg. 1 line 7: 3D points along a line. At each pixel the nearest reading
 /// within two rows is taken: at an occluding nosing that is the nosing, not
-/// the riser behind it.
+/// the riser behind it. Readings off the line's depth profile are dropped
+/// ([`on_depth_profile`]): where the line runs into a nearer surface (a wall
+/// beside the flight), a few of them would pull the first 3D fit off the edge.
 fn edge_points(
     s: &Segment,
     window: Option<(f32, f32)>,
@@ -662,7 +664,7 @@ fn edge_points(
     camera: &PinholeCamera,
 ) -> Vec<Point3<f64>> {
     let steps = s.length().ceil() as usize;
-    let mut out = Vec::with_capacity(steps + 1);
+    let mut samples = Vec::with_capacity(steps + 1);
     for k in 0..=steps {
         let t = if steps == 0 { 0.0 } else { k as f32 / steps as f32 };
         let (x, y) = (s.a[0] + t * (s.b[0] - s.a[0]), s.a[1] + t * (s.b[1] - s.a[1]));
@@ -677,10 +679,58 @@ fn edge_points(
             })
             .min_by(|a, b| a.0.total_cmp(&b.0));
         if let Some((z, vv)) = nearest {
-            out.push(camera.back_project(u as f64, vv as f64, f64::from(z)));
+            samples.push((f64::from(t), camera.back_project(u as f64, vv as f64, f64::from(z))));
         }
     }
-    out
+    on_depth_profile(&mut samples, DEPTH_PROFILE_TOLERANCE);
+    samples.into_iter().map(|(_, p)| p).collect()
+}
+
+/// How far a reading may lie from its line's depth profile, as a fraction of its depth.
+const DEPTH_PROFILE_TOLERANCE: f64 = 0.05;
+
+/// Keeps the samples `(t, point)` along an image segment whose depth is
+/// within `tolerance` (a fraction of the depth) of the segment's depth
+/// profile. The inverse depth of a 3D line is affine in the image position
+/// along its projection; the profile is that affine function, fitted
+/// robustly (Theil-Sen on the pairs half the samples apart, which holds
+/// with up to a quarter of them off it). Fewer than 10 samples, or more
+/// than a tenth off the profile, are kept as they are.
+fn on_depth_profile(samples: &mut Vec<(f64, Point3<f64>)>, tolerance: f64) {
+    let n = samples.len();
+    if n < 10 {
+        return;
+    }
+    let half = n / 2;
+    let inverse = |i: usize| 1.0 / samples[i].1.z;
+    let mut slopes: Vec<f64> = (0..n - half)
+        .filter(|&i| samples[i + half].0 > samples[i].0)
+        .map(|i| (inverse(i + half) - inverse(i)) / (samples[i + half].0 - samples[i].0))
+        .collect();
+    let Some(slope) = median(&mut slopes) else { return };
+    let mut offsets: Vec<f64> = (0..n).map(|i| inverse(i) - slope * samples[i].0).collect();
+    let Some(offset) = median(&mut offsets) else { return };
+    let on = |(t, p): &(f64, Point3<f64>)| {
+        let w = offset + slope * t;
+        // A profile that reaches no positive depth keeps nothing there.
+        w > 0.0 && (p.z - 1.0 / w).abs() <= tolerance / w
+    };
+    // More than a tenth off is no edge with a few strays but a segment
+    // across two surfaces (a ledge against the wall behind it): kept whole,
+    // for the 3D checks to judge, which reject it. Dropping a quarter let
+    // such a ledge through once in the negatives.
+    if 10 * samples.iter().filter(|s| on(s)).count() >= 9 * n {
+        samples.retain(on);
+    }
+}
+
+/// The median (the upper one of an even count) of finite values, reordering them.
+fn median(values: &mut [f64]) -> Option<f64> {
+    if values.is_empty() || values.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let mid = values.len() / 2;
+    Some(*values.select_nth_unstable_by(mid, f64::total_cmp).1)
 }
 
 #[cfg(test)]
