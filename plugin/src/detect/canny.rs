@@ -1,155 +1,214 @@
 //! Alg. 1 line 2: Canny edge detection (Gaussian smoothing, Sobel gradient,
 //! non-maximum suppression, hysteresis), on a float image.
 //!
-//! Written for speed: every per-pixel pass is a straight loop over rows that
-//! the compiler vectorises, no-data travels as NaN (which fails every
-//! comparison, so it is never an edge), magnitudes stay squared, and the
-//! gradient direction is computed only at the few pixels above the low
-//! threshold, by comparing `|gy|` with `tan(22.5 deg) |gx|` instead of calling
-//! `atan2`.
+//! Written for speed: the filters run in one pass over the rows
+//! ([`filter`]), each row's intermediate results kept in rings of a few
+//! rows that stay in cache; every per-pixel loop is a straight loop over a
+//! row that the compiler vectorises; no-data travels as NaN (which fails
+//! every comparison, so it is never an edge); magnitudes stay squared; and
+//! the gradient direction is computed only at the few pixels above the low
+//! threshold, by comparing `|gy|` with `tan(22.5 deg) |gx|` instead of
+//! calling `atan2`.
 
-/// Buffers of [`smooth_with_holes`].
+use crate::depth::is_valid;
+
+/// The 5-tap binomial kernel (a Gaussian of sigma about 1 px).
+pub const SMOOTH5: [f32; 5] = [0.0625, 0.25, 0.375, 0.25, 0.0625];
+/// The smoothing kernel's radius \[px\].
+const R: usize = 2;
+
+/// Ring buffers of [`filter`]: five rows of the horizontal smoothing pass
+/// (weighted values and weights), three of the smoothed image.
 #[derive(Debug, Default)]
-pub struct HoleScratch {
+pub struct FilterScratch {
     numerator: Vec<f32>,
     weight: Vec<f32>,
+    smooth: Vec<f32>,
     row_value: Vec<f32>,
     row_valid: Vec<f32>,
 }
 
-/// Normalised convolution with [`SMOOTH5`] in both directions: each pixel
-/// becomes the weighted mean of the valid (not NaN) pixels of its 5 x 5
-/// window, or NaN when they carry less than half the window's weight. So an
-/// isolated dropout is filled from its neighbours instead of blanking every
-/// filter window that touches it, and only real holes stay holes.
+/// What [`filter`] writes, each w x h.
+pub struct Filtered<'a> {
+    /// The vertical derivative of the smoothed inverse depth: Canny's input.
+    pub derivative: &'a mut Vec<f32>,
+    /// Its squared Sobel magnitude / 64 (0 where undefined).
+    pub magnitude: &'a mut Vec<f32>,
+    /// 1 where the smoothed image has no value (a real hole), else 0.
+    pub holes: &'a mut Vec<u8>,
+}
+
+/// The filters ahead of Canny's suppression, over a w x h depth image \[m\]
+/// (0 or NaN = no reading), in one pass over the rows:
+/// 1. inverse depth (NaN where there is no reading);
+/// 2. a normalised convolution with [`SMOOTH5`] in both directions: each
+///    pixel becomes the weighted mean of the valid pixels of its 5 x 5
+///    window, or NaN when they carry less than half the window's weight, so
+///    that an isolated dropout is filled from its neighbours instead of
+///    blanking every filter window that touches it, and only real holes stay
+///    holes;
+/// 3. the central vertical difference `(f[v+1] - f[v-1]) / 2`;
+/// 4. the Sobel gradient of that, / 8, squared.
+///
+/// The same bits as the four passes one after the other
+/// ([`tests::four_passes`]), with the intermediate images reduced to rings
+/// of rows.
 #[inline(always)]
-pub fn smooth_with_holes(input: &[f32], w: usize, h: usize, scratch: &mut HoleScratch, out: &mut Vec<f32>) {
-    const R: usize = 2;
-    let HoleScratch { numerator, weight, row_value, row_valid } = scratch;
-    numerator.resize(w * h, 0.0);
-    weight.resize(w * h, 0.0);
+pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, out: Filtered) {
+    let Filtered { derivative, magnitude, holes } = out;
+    derivative.resize(w * h, f32::NAN);
+    magnitude.resize(w * h, 0.0);
+    holes.resize(w * h, 1);
+    if w <= 2 * R || h <= 2 * R || depth.len() != w * h {
+        derivative.fill(f32::NAN);
+        magnitude.fill(0.0);
+        holes.fill(1);
+        return;
+    }
+    let FilterScratch { numerator, weight, smooth, row_value, row_valid } = scratch;
+    numerator.resize(5 * w, 0.0);
+    weight.resize(5 * w, 0.0);
+    smooth.resize(3 * w, f32::NAN);
     row_value.resize(w, 0.0);
     row_valid.resize(w, 0.0);
-    out.resize(w * h, f32::NAN);
-    if w <= 2 * R || h <= 2 * R || input.len() != w * h {
-        out.fill(f32::NAN);
-        return;
+    let inverse = |z: f32| if is_valid(z) { 1.0 / z } else { f32::NAN };
+    let row = |k: usize| k * w..(k + 1) * w;
+    derivative[row(0)].fill(f32::NAN);
+    for s in 0..h {
+        let slot = row(s % 3);
+        if s < R || s >= h - R {
+            smooth[slot.clone()].fill(f32::NAN);
+        } else {
+            // The horizontal pass runs R rows ahead of the smoothed row.
+            let first = if s == R { 0 } else { s + R };
+            for r in first..=s + R {
+                let ring = row(r % 5);
+                let (num, den) = (&mut numerator[ring.clone()], &mut weight[ring]);
+                horizontal_row(&depth[row(r)], inverse, (num, den), (row_value, row_valid));
+            }
+            let nums: [&[f32]; 5] = std::array::from_fn(|t| &numerator[row((s + t - R) % 5)]);
+            let dens: [&[f32]; 5] = std::array::from_fn(|t| &weight[row((s + t - R) % 5)]);
+            vertical_row(nums, dens, &mut smooth[slot.clone()]);
+        }
+        for (hole, x) in holes[row(s)].iter_mut().zip(&smooth[slot.clone()]) {
+            *hole = u8::from(x.is_nan());
+        }
+        if s >= 2 {
+            let d = s - 1;
+            derivative_row(&smooth[row((s - 2) % 3)], &smooth[slot], &mut derivative[row(d)]);
+            if d >= 2 {
+                magnitude_row(&derivative[(d - 2) * w..(d + 1) * w], &mut magnitude[row(d - 1)]);
+            }
+        }
     }
+    derivative[row(h - 1)].fill(f32::NAN);
+    magnitude_row(&derivative[(h - 3) * w..], &mut magnitude[row(h - 2)]);
+    magnitude[row(0)].fill(0.0);
+    magnitude[row(h - 1)].fill(0.0);
+}
+
+/// The horizontal pass of the normalised convolution over one source row:
+/// `map`ped values (NaN = invalid) convolved into `num`, their validity into
+/// `den`; the R columns at each end get 0.
+#[inline(always)]
+fn horizontal_row(
+    src: &[f32],
+    map: impl Fn(f32) -> f32,
+    (num, den): (&mut [f32], &mut [f32]),
+    (row_value, row_valid): (&mut [f32], &mut [f32]),
+) {
+    let w = src.len();
     let n = w - 2 * R;
-    for ((src, num), den) in input.chunks_exact(w).zip(numerator.chunks_exact_mut(w)).zip(weight.chunks_exact_mut(w)) {
-        num[..R].fill(0.0);
-        num[w - R..].fill(0.0);
-        den[..R].fill(0.0);
-        den[w - R..].fill(0.0);
-        // Value-or-zero and valid-or-not first (one select per pixel), then two plain convolutions.
-        let (rv, rm) = (&mut row_value[..], &mut row_valid[..]);
-        for ((x, a), b) in src.iter().zip(rv.iter_mut()).zip(rm.iter_mut()) {
-            let ok = !x.is_nan();
-            *a = if ok { *x } else { 0.0 };
-            *b = if ok { 1.0 } else { 0.0 };
-        }
-        let (rv, rm) = (&rv[..], &rm[..]);
-        let vt: [&[f32]; 5] = std::array::from_fn(|t| &rv[t..t + n]);
-        let mt: [&[f32]; 5] = std::array::from_fn(|t| &rm[t..t + n]);
-        for (i, (a, b)) in num[R..w - R].iter_mut().zip(&mut den[R..w - R]).enumerate() {
-            let (mut acc, mut wsum) = (0.0, 0.0);
-            for t in 0..5 {
-                acc += SMOOTH5[t] * vt[t][i];
-                wsum += SMOOTH5[t] * mt[t][i];
-            }
-            *a = acc;
-            *b = wsum;
-        }
+    num[..R].fill(0.0);
+    num[w - R..].fill(0.0);
+    den[..R].fill(0.0);
+    den[w - R..].fill(0.0);
+    // Value-or-zero and valid-or-not first (one select per pixel), then two plain convolutions.
+    for ((x, a), b) in src.iter().zip(row_value.iter_mut()).zip(row_valid.iter_mut()) {
+        let x = map(*x);
+        let ok = !x.is_nan();
+        *a = if ok { x } else { 0.0 };
+        *b = if ok { 1.0 } else { 0.0 };
     }
-    out[..R * w].fill(f32::NAN);
-    out[(h - R) * w..].fill(f32::NAN);
-    for v in R..h - R {
-        let nums: [&[f32]; 5] = std::array::from_fn(|t| &numerator[(v + t - R) * w..(v + t - R + 1) * w]);
-        let dens: [&[f32]; 5] = std::array::from_fn(|t| &weight[(v + t - R) * w..(v + t - R + 1) * w]);
-        for (i, o) in out[v * w..(v + 1) * w].iter_mut().enumerate() {
-            let (mut acc, mut wsum) = (0.0, 0.0);
-            for t in 0..5 {
-                acc += SMOOTH5[t] * nums[t][i];
-                wsum += SMOOTH5[t] * dens[t][i];
-            }
-            *o = if wsum >= 0.5 { acc / wsum } else { f32::NAN };
+    let (rv, rm) = (&row_value[..w], &row_valid[..w]);
+    let vt: [&[f32]; 5] = std::array::from_fn(|t| &rv[t..t + n]);
+    let mt: [&[f32]; 5] = std::array::from_fn(|t| &rm[t..t + n]);
+    for (i, (a, b)) in num[R..w - R].iter_mut().zip(&mut den[R..w - R]).enumerate() {
+        let (mut acc, mut wsum) = (0.0, 0.0);
+        for t in 0..5 {
+            acc += SMOOTH5[t] * vt[t][i];
+            wsum += SMOOTH5[t] * mt[t][i];
         }
+        *a = acc;
+        *b = wsum;
     }
 }
 
-/// The central vertical difference `(f[v+1] - f[v-1]) / 2` of a w x h image; NaN on the first and last rows.
+/// The vertical pass over five rows of the horizontal one: the weighted
+/// mean, or NaN with less than half the weight.
 #[inline(always)]
-pub fn vertical_derivative(input: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    out.resize(w * h, f32::NAN);
-    if h < 3 || input.len() != w * h {
-        out.fill(f32::NAN);
-        return;
-    }
-    out[..w].fill(f32::NAN);
-    out[(h - 1) * w..].fill(f32::NAN);
-    for v in 1..h - 1 {
-        let (up, down) = (&input[(v - 1) * w..v * w], &input[(v + 1) * w..(v + 2) * w]);
-        for ((o, a), b) in out[v * w..(v + 1) * w].iter_mut().zip(up).zip(down) {
-            *o = (b - a) * 0.5;
+fn vertical_row(nums: [&[f32]; 5], dens: [&[f32]; 5], out: &mut [f32]) {
+    for (i, o) in out.iter_mut().enumerate() {
+        let (mut acc, mut wsum) = (0.0, 0.0);
+        for t in 0..5 {
+            acc += SMOOTH5[t] * nums[t][i];
+            wsum += SMOOTH5[t] * dens[t][i];
         }
+        *o = if wsum >= 0.5 { acc / wsum } else { f32::NAN };
     }
 }
 
-/// The 5-tap binomial kernel (a Gaussian of sigma about 1 px).
-pub const SMOOTH5: [f32; 5] = [0.0625, 0.25, 0.375, 0.25, 0.0625];
-
-/// Per-pixel scratch of [`canny`], kept by the caller so frames reuse it.
-pub struct Buffers<'a> {
-    /// Squared gradient magnitude.
-    pub magnitude: &'a mut Vec<f32>,
-    /// Hysteresis stack.
-    pub stack: &'a mut Vec<u32>,
+/// The central vertical difference of the rows above (`up`) and below (`down`).
+#[inline(always)]
+fn derivative_row(up: &[f32], down: &[f32], out: &mut [f32]) {
+    for ((o, a), b) in out.iter_mut().zip(up).zip(down) {
+        *o = (b - a) * 0.5;
+    }
 }
 
-/// Canny edges of `image` (NaN = no data, never an edge) into `edges`
-/// (1 = edge), and the indices of the edge pixels into `found`. Gradient
-/// magnitudes are Sobel / 8, in image units per pixel; `low` and `high` are
-/// the hysteresis thresholds in those units.
+/// The squared Sobel magnitude / 64 of the middle row of `rows` (three rows
+/// of `out`'s width), 0 at both ends and where any input is NaN.
 #[inline(always)]
-pub fn canny(
+fn magnitude_row(rows: &[f32], out: &mut [f32]) {
+    let w = out.len();
+    let n = w - 2;
+    let (up, mid, down) = (&rows[..w], &rows[w..2 * w], &rows[2 * w..3 * w]);
+    // Nine shifted views of length n, so that the loop has no bounds checks.
+    let [u0, u1, u2] = [&up[..n], &up[1..n + 1], &up[2..n + 2]];
+    let [m0, m2] = [&mid[..n], &mid[2..n + 2]];
+    let [d0, d1, d2] = [&down[..n], &down[1..n + 1], &down[2..n + 2]];
+    out[0] = 0.0;
+    out[w - 1] = 0.0;
+    for (i, m) in out[1..n + 1].iter_mut().enumerate() {
+        let gx = (u2[i] + 2.0 * m2[i] + d2[i] - u0[i] - 2.0 * m0[i] - d0[i]) * 0.125;
+        let gy = (d0[i] + 2.0 * d1[i] + d2[i] - u0[i] - 2.0 * u1[i] - u2[i]) * 0.125;
+        let g2 = gx * gx + gy * gy;
+        // NaN (no data) becomes 0: never an edge.
+        *m = if g2 >= 0.0 { g2 } else { 0.0 };
+    }
+}
+
+/// Canny's non-maximum suppression and hysteresis on `image` (NaN = no
+/// data, never an edge), given its squared gradient `magnitude` from
+/// [`filter`] (Sobel / 8, in image units per pixel): edges into `edges`
+/// (1 = edge), and the indices of the edge pixels into `found`. `low` and
+/// `high` are the hysteresis thresholds in those units; `stack` is scratch.
+#[inline(always)]
+pub fn suppress_and_link(
     image: &[f32],
-    w: usize,
-    h: usize,
+    magnitude: &[f32],
+    (w, h): (usize, usize),
     (low, high): (f32, f32),
-    buffers: Buffers,
+    stack: &mut Vec<u32>,
     edges: &mut Vec<u8>,
     found: &mut Vec<u32>,
 ) {
-    let Buffers { magnitude, stack } = buffers;
-    magnitude.resize(w * h, 0.0);
     edges.clear();
     edges.resize(w * h, 0);
     found.clear();
     stack.clear();
-    if w < 3 || h < 3 {
-        magnitude.fill(0.0);
+    if w < 3 || h < 3 || image.len() != w * h || magnitude.len() != w * h {
         return;
-    }
-    magnitude[..w].fill(0.0);
-    magnitude[(h - 1) * w..].fill(0.0);
-    for v in 1..h - 1 {
-        let n = w - 2;
-        let (up, mid, down) =
-            (&image[(v - 1) * w..v * w], &image[v * w..(v + 1) * w], &image[(v + 1) * w..(v + 2) * w]);
-        // Nine shifted views of length n, so that the loop has no bounds checks.
-        let [u0, u1, u2] = [&up[..n], &up[1..n + 1], &up[2..n + 2]];
-        let [m0, m2] = [&mid[..n], &mid[2..n + 2]];
-        let [d0, d1, d2] = [&down[..n], &down[1..n + 1], &down[2..n + 2]];
-        let row = &mut magnitude[v * w..(v + 1) * w];
-        row[0] = 0.0;
-        row[w - 1] = 0.0;
-        for (i, m) in row[1..n + 1].iter_mut().enumerate() {
-            let gx = (u2[i] + 2.0 * m2[i] + d2[i] - u0[i] - 2.0 * m0[i] - d0[i]) * 0.125;
-            let gy = (d0[i] + 2.0 * d1[i] + d2[i] - u0[i] - 2.0 * u1[i] - u2[i]) * 0.125;
-            let g2 = gx * gx + gy * gy;
-            // NaN (no data) becomes 0: never an edge.
-            *m = if g2 >= 0.0 { g2 } else { 0.0 };
-        }
     }
     let (low2, high2) = (low * low, high * high);
     // Magnitudes are never negative, so their bit patterns order like the
@@ -238,11 +297,83 @@ fn sobel(up: &[f32], mid: &[f32], down: &[f32], u: usize) -> (f32, f32) {
 mod tests {
     use super::*;
 
+    /// The squared Sobel magnitude of a whole image, 0 on its border.
+    fn magnitude_of(image: &[f32], w: usize, h: usize) -> Vec<f32> {
+        let mut m = vec![0.0; w * h];
+        for v in 1..h - 1 {
+            magnitude_row(&image[(v - 1) * w..(v + 2) * w], &mut m[v * w..(v + 1) * w]);
+        }
+        m
+    }
+
     fn run(image: &[f32], w: usize, h: usize, low: f32, high: f32) -> Vec<u8> {
-        let (mut m, mut s, mut e, mut f) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        canny(image, w, h, (low, high), Buffers { magnitude: &mut m, stack: &mut s }, &mut e, &mut f);
+        let (mut s, mut e, mut f) = (Vec::new(), Vec::new(), Vec::new());
+        let m = magnitude_of(image, w, h);
+        suppress_and_link(image, &m, (w, h), (low, high), &mut s, &mut e, &mut f);
         assert_eq!(f.len(), e.iter().filter(|&&x| x == 1).count());
         e
+    }
+
+    /// The normalised convolution of a whole image (NaN = invalid), by whole-image passes.
+    fn smooth_with_holes(input: &[f32], w: usize, h: usize) -> Vec<f32> {
+        let (mut num, mut den) = (vec![0.0; w * h], vec![0.0; w * h]);
+        let (mut rv, mut rm) = (vec![0.0; w], vec![0.0; w]);
+        for v in 0..h {
+            let row = v * w..(v + 1) * w;
+            horizontal_row(&input[row.clone()], |x| x, (&mut num[row.clone()], &mut den[row]), (&mut rv, &mut rm));
+        }
+        let mut out = vec![f32::NAN; w * h];
+        for v in R..h - R {
+            let nums: [&[f32]; 5] = std::array::from_fn(|t| &num[(v + t - R) * w..(v + t - R + 1) * w]);
+            let dens: [&[f32]; 5] = std::array::from_fn(|t| &den[(v + t - R) * w..(v + t - R + 1) * w]);
+            vertical_row(nums, dens, &mut out[v * w..(v + 1) * w]);
+        }
+        out
+    }
+
+    /// [`filter`]'s four steps as four passes over whole images: its reference.
+    pub(super) fn four_passes(depth: &[f32], w: usize, h: usize) -> (Vec<f32>, Vec<f32>, Vec<u8>) {
+        let inverse: Vec<f32> = depth.iter().map(|&z| if is_valid(z) { 1.0 / z } else { f32::NAN }).collect();
+        let smooth = smooth_with_holes(&inverse, w, h);
+        let mut derivative = vec![f32::NAN; w * h];
+        for v in 1..h - 1 {
+            let (up, down) = (&smooth[(v - 1) * w..v * w], &smooth[(v + 1) * w..(v + 2) * w]);
+            derivative_row(up, down, &mut derivative[v * w..(v + 1) * w]);
+        }
+        let magnitude = magnitude_of(&derivative, w, h);
+        (derivative, magnitude, smooth.iter().map(|x| u8::from(x.is_nan())).collect())
+    }
+
+    #[test]
+    fn the_one_pass_filter_gives_the_bits_of_the_four_passes() {
+        // A noisy ramp with dropouts, a hole and invalid readings, at a few sizes.
+        let mut state = 7u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let mut scratch = FilterScratch::default();
+        for (w, h) in [(5, 5), (6, 9), (64, 48), (17, 31)] {
+            let depth: Vec<f32> = (0..w * h)
+                .map(|k| {
+                    let (u, v) = (k % w, k / w);
+                    let r = next();
+                    match () {
+                        _ if r < 0.03 => 0.0,
+                        _ if r < 0.04 => f32::NAN,
+                        _ if (10..20).contains(&u) && (5..12).contains(&v) => 0.0,
+                        _ => 1.0 + 0.02 * v as f32 + 0.3 * f32::from(v > h / 2) + 0.01 * r,
+                    }
+                })
+                .collect();
+            let (mut d, mut m, mut holes) = (Vec::new(), Vec::new(), Vec::new());
+            filter(&depth, w, h, &mut scratch, Filtered { derivative: &mut d, magnitude: &mut m, holes: &mut holes });
+            let (d0, m0, holes0) = four_passes(&depth, w, h);
+            let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&d), bits(&d0), "derivative, {w} x {h}");
+            assert_eq!(bits(&m), bits(&m0), "magnitude, {w} x {h}");
+            assert_eq!(holes, holes0, "holes, {w} x {h}");
+        }
     }
 
     #[test]
@@ -290,8 +421,7 @@ mod tests {
                 image[v * w + u] = f32::NAN;
             }
         }
-        let (mut scratch, mut out) = (HoleScratch::default(), Vec::new());
-        smooth_with_holes(&image, w, h, &mut scratch, &mut out);
+        let out = smooth_with_holes(&image, w, h);
         // A linear ramp is kept exactly away from holes; the single hole is filled within the ramp's slope.
         for u in 3..15 {
             assert!((out[5 * w + u] - u as f32 * 0.1).abs() < 1e-5, "at {u}: {}", out[5 * w + u]);

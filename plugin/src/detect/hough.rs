@@ -38,7 +38,12 @@ pub struct HoughParams {
     pub max_gap_px: u32,
 }
 
-const THETAS: usize = 180;
+/// The accumulator's angle step \[deg\]. 2 would halve the votes (5 %
+/// of the detector's time), but the coarser bins let a railing's and a
+/// bookshelf's lines through in the negatives.
+const THETA_STEP_DEG: usize = 1;
+/// Angle bins over `[0, 180)` deg.
+const THETAS: usize = 180 / THETA_STEP_DEG;
 /// 1 in the fixed point of the votes' rho: 14 bits of fraction, so that
 /// `u cos + v sin + w` fits an i32 for images up to [`MAX_SIDE`] px, and
 /// is off from the float by at most 0.1 px for a 1,280 x 960 image.
@@ -128,8 +133,9 @@ impl Hough {
             return;
         }
         if self.cos.len() != THETAS {
-            self.cos = (0..THETAS).map(|t| (t as f32).to_radians().cos()).collect();
-            self.sin = (0..THETAS).map(|t| (t as f32).to_radians().sin()).collect();
+            let angle = |t: usize| ((t * THETA_STEP_DEG) as f32).to_radians();
+            self.cos = (0..THETAS).map(|t| angle(t).cos()).collect();
+            self.sin = (0..THETAS).map(|t| angle(t).sin()).collect();
             let fixed = |x: &f32| (x * ONE as f32).round() as i32;
             self.cos_fixed = self.cos.iter().map(fixed).collect();
             self.sin_fixed = self.sin.iter().map(fixed).collect();
@@ -144,7 +150,7 @@ impl Hough {
         self.offset = offset;
         self.window = THETAS / 2;
         if let Some((normals, window_deg)) = normals.filter(|n| n.0.len() == pixels.len() && n.1 < 90) {
-            self.window = window_deg as usize;
+            self.window = (window_deg as usize).div_ceil(THETA_STEP_DEG);
             self.normals.resize(w * h, 0);
             for (&k, &n) in pixels.iter().zip(normals) {
                 self.normals[k as usize] = n;
@@ -173,10 +179,11 @@ impl Hough {
         }
     }
 
-    /// The angle of a pixel's edge normal \[deg, 0..180\] when voting is
-    /// restricted to a window around it.
+    /// The angle bin nearest a pixel's edge normal when voting is restricted
+    /// to a window around it.
     fn normal_of(&self, k: usize) -> Option<usize> {
-        (self.window < THETAS / 2).then(|| usize::from(self.normals[k]))
+        let bin = |n: u8| (usize::from(n) + THETA_STEP_DEG / 2) / THETA_STEP_DEG % THETAS;
+        (self.window < THETAS / 2).then(|| bin(self.normals[k]))
     }
 
     /// Adds (or withdraws) the votes of pixel `(u, v)`: at every angle, or

@@ -17,7 +17,6 @@ mod plane;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::depth::is_valid;
 use crate::{DepthImage, PinholeCamera};
 pub use hough::{HoughParams, Segment};
 pub use plane::Plane;
@@ -215,9 +214,8 @@ pub enum Rejection {
 #[derive(Debug)]
 pub struct StairEdgeDetector {
     config: DetectorConfig,
-    inverse: Vec<f32>,
-    holes: canny::HoleScratch,
-    smooth: Vec<f32>,
+    filter: canny::FilterScratch,
+    holes: Vec<u8>,
     magnitude: Vec<f32>,
     stack: Vec<u32>,
     edges: Vec<u8>,
@@ -253,9 +251,8 @@ impl StairEdgeDetector {
         }
         Ok(Self {
             config,
-            inverse: Vec::new(),
-            holes: canny::HoleScratch::default(),
-            smooth: Vec::new(),
+            filter: canny::FilterScratch::default(),
+            holes: Vec::new(),
             magnitude: Vec::new(),
             stack: Vec::new(),
             edges: Vec::new(),
@@ -412,18 +409,16 @@ impl StairEdgeDetector {
     /// Inlined into both [`Self::prepare`] and [`Self::prepare_avx2`], with the filters it calls.
     #[inline(always)]
     fn prepare_pixels(&mut self, depth: &DepthImage, w: usize, h: usize) {
-        self.inverse.clear();
-        self.inverse.extend(depth.data().iter().map(|&z| if is_valid(z) { 1.0 / z } else { f32::NAN }));
-        canny::smooth_with_holes(&self.inverse, w, h, &mut self.holes, &mut self.smooth);
         let input = &mut self.stages.canny_input;
-        canny::vertical_derivative(&self.smooth, w, h, input);
+        let out = canny::Filtered { derivative: input, magnitude: &mut self.magnitude, holes: &mut self.holes };
+        canny::filter(depth.data(), w, h, &mut self.filter, out);
         let (low, high) = (self.config.canny_low, self.config.canny_high);
-        let buffers = canny::Buffers { magnitude: &mut self.magnitude, stack: &mut self.stack };
-        canny::canny(input, w, h, (low, high), buffers, &mut self.edges, &mut self.found);
+        let (edges, found) = (&mut self.edges, &mut self.found);
+        canny::suppress_and_link(input, &self.magnitude, (w, h), (low, high), &mut self.stack, edges, found);
         if self.keep_stages {
             self.stages.edges.clone_from(&self.edges);
         }
-        remove_boundary(&mut self.edges, &mut self.found, &self.smooth, w, h, self.config.boundary_px);
+        remove_boundary(&mut self.edges, &mut self.found, &self.holes, w, h, self.config.boundary_px);
         if self.keep_stages {
             self.stages.edges_inner.clone_from(&self.edges);
         } else {
@@ -627,17 +622,17 @@ fn merge_same_edges(edges: &mut Vec<Edge3>, distance_m: f64) {
 }
 
 /// Alg. 1 line 3: drops the edge pixels within `radius` of a hole in the
-/// smoothed inverse depth `smooth` (NaN, where real holes are; isolated
-/// dropouts were filled) or of the image border, from the mask and from the
-/// pixel list.
-fn remove_boundary(edges: &mut [u8], found: &mut Vec<u32>, smooth: &[f32], w: usize, h: usize, radius: usize) {
+/// smoothed inverse depth (`holes`, 1 where it has no value: real holes;
+/// isolated dropouts were filled) or of the image border, from the mask and
+/// from the pixel list.
+fn remove_boundary(edges: &mut [u8], found: &mut Vec<u32>, holes: &[u8], w: usize, h: usize, radius: usize) {
     found.retain(|&k| {
         let k = k as usize;
         let (u, v) = (k % w, k / w);
         let inside = u >= radius && v >= radius && u + radius < w && v + radius < h;
         let keep = inside
             && (v - radius..=v + radius)
-                .all(|vv| smooth[vv * w + u - radius..=vv * w + u + radius].iter().all(|z| !z.is_nan()));
+                .all(|vv| holes[vv * w + u - radius..=vv * w + u + radius].iter().all(|&hole| hole == 0));
         if !keep {
             edges[k] = 0;
         }
