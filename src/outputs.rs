@@ -246,9 +246,9 @@ impl Recording {
 
 /// Runs the pipeline, recording the input depth into `out/results.mcap`
 /// (every 10th frame) as it goes; [`Recording::finish`] writes the rest.
-/// The frames are read and decoded on a second thread, up to
-/// `READ_AHEAD` frames ahead, so that decoding (PNG, CDR, decompression)
-/// overlaps with the pipeline.
+/// The frames are read, decoded and run through the detector on a second
+/// thread, up to `READ_AHEAD` frames ahead, so that decoding (PNG, CDR,
+/// decompression) and detection overlap with the maps and the modeler.
 pub fn run_into(
     frames: impl Iterator<Item = Result<InputFrame, crate::pipeline::FrameSkip>> + Send,
     frame_id: &str,
@@ -270,16 +270,24 @@ pub fn run_into(
             failed = m.frame(f).err();
         }
     };
+    // The reading thread also runs the detector, with the pose the frame
+    // came with: the detector needs nothing from the maps, and the two
+    // threads' shares of the work come out about even.
+    let mut detector = stairway_plugin::StairEdgeDetector::new(config.detector.clone())?;
     let result = std::thread::scope(|scope| {
         let (tx, rx) = std::sync::mpsc::sync_channel(READ_AHEAD);
         scope.spawn(move || {
             for f in frames {
-                if tx.send(f).is_err() {
+                let detection = f.as_ref().ok().and_then(|f| {
+                    let pose = f.pose.as_ref()?;
+                    Some(stairway_plugin::detect_frame(&mut detector, &f.depth, &f.camera, pose))
+                });
+                if tx.send((f, detection)).is_err() {
                     break;
                 }
             }
         });
-        crate::pipeline::run(rx.into_iter(), frame_id, config, robots, progress, &mut record)
+        crate::pipeline::run_detected(rx.into_iter(), frame_id, config, robots, progress, &mut record)
     })?;
     if let Some(e) = failed {
         return Err(e);

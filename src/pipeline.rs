@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use stairway_costmap::{judge, RobotProfile, Verdict, VerdictConfig};
 use stairway_plugin::{
-    DepthImage, MapperConfig, MapperError, OccupancyGrid, PinholeCamera, Portal, StairwayMapper, StairwayModel,
+    DepthImage, EdgeObservation, MapperConfig, MapperError, OccupancyGrid, PinholeCamera, Portal, StairwayMapper,
+    StairwayModel,
 };
 
 /// One frame from a recording.
@@ -449,6 +450,22 @@ pub fn run(
     progress: &mut dyn FnMut(usize),
     on_frame: &mut dyn FnMut(&InputFrame),
 ) -> Result<RunResult, MapperError> {
+    run_detected(frames.map(|f| (f, None)), frame_id, config, robots, progress, on_frame)
+}
+
+/// A frame's detection made ahead of the pipeline ([`stairway_plugin::detect_frame`]).
+pub type Detection = Result<Option<EdgeObservation>, MapperError>;
+
+/// [`run`] over frames that may come with their detection made ahead, on
+/// another thread, by a detector of `config`'s (`None`: the pipeline detects).
+pub fn run_detected(
+    frames: impl Iterator<Item = (Result<InputFrame, FrameSkip>, Option<Detection>)>,
+    frame_id: &str,
+    config: MapperConfig,
+    robots: &[RobotProfile],
+    progress: &mut dyn FnMut(usize),
+    on_frame: &mut dyn FnMut(&InputFrame),
+) -> Result<RunResult, MapperError> {
     let mut mapper = StairwayMapper::new(config)?;
     let mut skipped: BTreeMap<&'static str, usize> = BTreeMap::new();
     let mut skip_log = Vec::new();
@@ -461,7 +478,7 @@ pub fn run(
             log.push(detail);
         }
     };
-    for frame in frames {
+    for (frame, detection) in frames {
         count += 1;
         progress(count);
         let frame = match frame {
@@ -480,7 +497,11 @@ pub fn run(
             continue;
         }
         on_frame(&frame);
-        if let Err(e) = mapper.feed(&frame.depth, &frame.camera, &pose) {
+        let fed = match detection {
+            Some(d) => d.and_then(|o| mapper.feed_detected(&frame.depth, &frame.camera, &pose, o)),
+            None => mapper.feed(&frame.depth, &frame.camera, &pose),
+        };
+        if let Err(e) = fed {
             let reason = match e {
                 MapperError::Pose => "bad_pose",
                 MapperError::NoDepth => "no_depth",

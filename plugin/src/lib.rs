@@ -37,6 +37,6 @@ pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Err
 pub use map::{
     CellIndex, ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
 };
-pub use mapper::{FrameOutcome, MapperConfig, MapperError, MapperSnapshot, StairwayMapper};
+pub use mapper::{detect_frame, FrameOutcome, MapperConfig, MapperError, MapperSnapshot, StairwayMapper};
 pub use model::{ModelConfig, StairwayModel, StairwayTracker, StdErrors, TrackerState};
 pub use octomap_sys::{self as octomap, OccupancyTree};

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::PinholeCamera;
 use crate::depth::DepthImage;
-use crate::detect::{DetectError, DetectorConfig, StairEdgeDetector};
+use crate::detect::{DetectError, DetectorConfig, EdgeObservation, StairEdgeDetector};
 use crate::map::octree::band;
 use crate::map::{
     ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
@@ -149,6 +149,36 @@ pub struct StairwayMapper {
     octree_frames: usize,
 }
 
+/// The stair edges of one frame for [`StairwayMapper::feed_detected`]:
+/// the frame checked as the mapper checks it, gravity from the pose.
+pub fn detect_frame(
+    detector: &mut StairEdgeDetector,
+    depth: &DepthImage,
+    camera: &PinholeCamera,
+    map_from_camera: &Isometry3<f64>,
+) -> Result<Option<EdgeObservation>, MapperError> {
+    check_frame(depth, camera, map_from_camera)?;
+    let up = map_from_camera.rotation.inverse() * Vector3::z();
+    Ok(detector.detect(depth, camera, Some(up))?)
+}
+
+/// A pose of finite numbers, at least one depth reading, and an image that fits the camera.
+fn check_frame(
+    depth: &DepthImage,
+    camera: &PinholeCamera,
+    map_from_camera: &Isometry3<f64>,
+) -> Result<(), MapperError> {
+    let finite =
+        map_from_camera.translation.vector.iter().chain(map_from_camera.rotation.coords.iter()).all(|v| v.is_finite());
+    if !finite {
+        return Err(MapperError::Pose);
+    }
+    if depth.valid_count() == 0 {
+        return Err(MapperError::NoDepth);
+    }
+    Ok(crate::detect::check_fit(depth, camera)?)
+}
+
 impl StairwayMapper {
     /// A mapper with nothing seen yet.
     pub fn new(config: MapperConfig) -> Result<Self, MapperError> {
@@ -185,20 +215,21 @@ impl StairwayMapper {
         camera: &PinholeCamera,
         map_from_camera: &Isometry3<f64>,
     ) -> Result<FrameOutcome, MapperError> {
-        let finite = map_from_camera
-            .translation
-            .vector
-            .iter()
-            .chain(map_from_camera.rotation.coords.iter())
-            .all(|v| v.is_finite());
-        if !finite {
-            return Err(MapperError::Pose);
-        }
-        if depth.valid_count() == 0 {
-            return Err(MapperError::NoDepth);
-        }
-        let up = map_from_camera.rotation.inverse() * Vector3::z();
-        let observation = self.detector.detect(depth, camera, Some(up))?;
+        let observation = detect_frame(&mut self.detector, depth, camera, map_from_camera)?;
+        self.feed_detected(depth, camera, map_from_camera, observation)
+    }
+
+    /// [`StairwayMapper::feed`] with the frame's detection already made by
+    /// [`detect_frame`], with a detector of this mapper's config (so that
+    /// a caller can run the detector on another thread, ahead of the maps).
+    pub fn feed_detected(
+        &mut self,
+        depth: &DepthImage,
+        camera: &PinholeCamera,
+        map_from_camera: &Isometry3<f64>,
+        observation: Option<EdgeObservation>,
+    ) -> Result<FrameOutcome, MapperError> {
+        check_frame(depth, camera, map_from_camera)?;
         let elevation = self.elevation.get_or_insert_with(|| {
             let c = map_from_camera.translation.vector;
             let half = self.config.schedule.elevation_size_m / 2.0;

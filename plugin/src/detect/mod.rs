@@ -301,11 +301,7 @@ impl StairEdgeDetector {
         camera: &PinholeCamera,
         up_in_camera: Option<Vector3<f64>>,
     ) -> Result<Option<EdgeObservation>, DetectError> {
-        let fail = |reason: String| DetectError::Input { image_w: depth.width(), image_h: depth.height(), reason };
-        camera.validate().map_err(|e| fail(e.to_string()))?;
-        if (depth.width(), depth.height()) != (camera.width, camera.height) {
-            return Err(fail(format!("the camera is {} x {}", camera.width, camera.height)));
-        }
+        check_fit(depth, camera)?;
         let up = up_in_camera.and_then(|u| u.try_normalize(1e-9)).unwrap_or(-Vector3::y());
         let (w, h) = (depth.width() as usize, depth.height() as usize);
         self.stages.candidates.clear();
@@ -446,6 +442,16 @@ impl StairEdgeDetector {
             .collect();
         Ok(EdgeObservation { points_in_camera: points, lines, plane, pitch_rad: pitch, bbox_px: bbox })
     }
+}
+
+/// Whether `depth` fits usable intrinsics `camera`.
+pub(crate) fn check_fit(depth: &DepthImage, camera: &PinholeCamera) -> Result<(), DetectError> {
+    let fail = |reason: String| DetectError::Input { image_w: depth.width(), image_h: depth.height(), reason };
+    camera.validate().map_err(|e| fail(e.to_string()))?;
+    if (depth.width(), depth.height()) != (camera.width, camera.height) {
+        return Err(fail(format!("the camera is {} x {}", camera.width, camera.height)));
+    }
+    Ok(())
 }
 
 /// The ground plane's axes in the camera frame, from the up direction.
