@@ -18,15 +18,17 @@ pub struct OctreeConfig {
     /// Rays longer than this clear space up to it and mark nothing \[m\].
     /// Default `4.5` (the Kinect's useful range).
     pub max_range_m: f64,
-    /// Take every n-th pixel in each direction. Default `4` (160 x 120 rays
-    /// of a 640 x 480 frame: at 2 m, one ray per 1.4 cm, finer than a leaf;
-    /// the voxel filter a pipeline puts in front of `octomap_server`).
+    /// Take every n-th pixel in each direction. Default `6` (107 x 80 rays
+    /// of a 640 x 480 frame: for the Kinect's 580 px focal length, one ray
+    /// per 4.7 cm at the 4.5 m range, still finer than a 5 cm leaf, and per
+    /// 2.1 cm at 2 m; the voxel filter a pipeline puts in front of
+    /// `octomap_server`). Every 4th pixel cost 6 % more of `stairway run`'s time.
     pub pixel_stride: u32,
 }
 
 impl Default for OctreeConfig {
     fn default() -> Self {
-        Self { resolution_m: 0.05, max_range_m: 4.5, pixel_stride: 4 }
+        Self { resolution_m: 0.05, max_range_m: 4.5, pixel_stride: 6 }
     }
 }
 
