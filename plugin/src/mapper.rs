@@ -173,7 +173,8 @@ fn check_frame(
     if !finite {
         return Err(MapperError::Pose);
     }
-    if depth.valid_count() == 0 {
+    // The first reading ends the search: a frame is checked twice on its way in.
+    if !depth.data().iter().any(|&z| crate::depth::is_valid(z)) {
         return Err(MapperError::NoDepth);
     }
     Ok(crate::detect::check_fit(depth, camera)?)
