@@ -158,6 +158,16 @@ pub fn detect_frame(
     map_from_camera: &Isometry3<f64>,
 ) -> Result<Option<EdgeObservation>, MapperError> {
     check_frame(depth, camera, map_from_camera)?;
+    detect_checked(detector, depth, camera, map_from_camera)
+}
+
+/// [`detect_frame`] of a frame [`check_frame`] passed.
+fn detect_checked(
+    detector: &mut StairEdgeDetector,
+    depth: &DepthImage,
+    camera: &PinholeCamera,
+    map_from_camera: &Isometry3<f64>,
+) -> Result<Option<EdgeObservation>, MapperError> {
     let up = map_from_camera.rotation.inverse() * Vector3::z();
     Ok(detector.detect(depth, camera, Some(up))?)
 }
@@ -173,7 +183,7 @@ fn check_frame(
     if !finite {
         return Err(MapperError::Pose);
     }
-    // The first reading ends the search: a frame is checked twice on its way in.
+    // The first reading ends the search.
     if !depth.data().iter().any(|&z| crate::depth::is_valid(z)) {
         return Err(MapperError::NoDepth);
     }
@@ -216,8 +226,9 @@ impl StairwayMapper {
         camera: &PinholeCamera,
         map_from_camera: &Isometry3<f64>,
     ) -> Result<FrameOutcome, MapperError> {
-        let observation = detect_frame(&mut self.detector, depth, camera, map_from_camera)?;
-        self.feed_detected(depth, camera, map_from_camera, observation)
+        check_frame(depth, camera, map_from_camera)?;
+        let observation = detect_checked(&mut self.detector, depth, camera, map_from_camera)?;
+        self.update(depth, camera, map_from_camera, observation)
     }
 
     /// [`StairwayMapper::feed`] with the frame's detection already made by
@@ -231,6 +242,17 @@ impl StairwayMapper {
         observation: Option<EdgeObservation>,
     ) -> Result<FrameOutcome, MapperError> {
         check_frame(depth, camera, map_from_camera)?;
+        self.update(depth, camera, map_from_camera, observation)
+    }
+
+    /// The maps, the floors and the tracker, from a frame [`check_frame`] passed and its detection.
+    fn update(
+        &mut self,
+        depth: &DepthImage,
+        camera: &PinholeCamera,
+        map_from_camera: &Isometry3<f64>,
+        observation: Option<EdgeObservation>,
+    ) -> Result<FrameOutcome, MapperError> {
         let elevation = self.elevation.get_or_insert_with(|| {
             let c = map_from_camera.translation.vector;
             let half = self.config.schedule.elevation_size_m / 2.0;

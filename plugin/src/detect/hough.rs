@@ -75,49 +75,28 @@ pub struct Hough {
 }
 
 impl Hough {
-    /// Finds segments in `edges` (w x h, 1 = edge), which it consumes;
-    /// `pixels` lists the indices of its edge pixels. With `normals` (each
-    /// pixel's edge normal angle in whole degrees, `0..180`, and a window in
-    /// degrees below 90), a pixel votes only for the angles within the window
-    /// of its own normal (O'Gorman and Clowes' gradient-directed voting),
-    /// which cuts the votes by `180 / (2 window + 1)` and the spurious peaks
-    /// with them; without, it votes at every angle. An image wider or taller
-    /// than [`MAX_SIDE`] gives none.
-    #[allow(unsafe_code)]
-    pub fn segments(
-        &mut self,
-        edges: &mut [u8],
-        pixels: &[u32],
-        normals: Option<(&[u8], u32)>,
-        size: (usize, usize),
-        params: &HoughParams,
-        out: &mut Vec<Segment>,
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: `segments_avx2` requires AVX2 alone, which this CPU has (checked just above).
-            unsafe { self.segments_avx2(edges, pixels, normals, size, params, out) };
-            return;
-        }
-        self.segments_body(edges, pixels, normals, size, params, out);
+    with_avx2! { Hough;
+        /// Finds segments in `edges` (w x h, 1 = edge), which it consumes;
+        /// `pixels` lists the indices of its edge pixels. With `normals` (each
+        /// pixel's edge normal angle in whole degrees, `0..180`, and a window in
+        /// degrees below 90), a pixel votes only for the angles within the window
+        /// of its own normal (O'Gorman and Clowes' gradient-directed voting),
+        /// which cuts the votes by `180 / (2 window + 1)` and the spurious peaks
+        /// with them; without, it votes at every angle. An image wider or taller
+        /// than [`MAX_SIDE`] gives none.
+        /// With AVX2 where the CPU has it (the vote's bins eight at a time).
+        pub fn segments(
+            &mut self,
+            edges: &mut [u8],
+            pixels: &[u32],
+            normals: Option<(&[u8], u32)>,
+            size: (usize, usize),
+            params: &HoughParams,
+            out: &mut Vec<Segment>,
+        ) => segments_body
     }
 
-    /// [`Self::segments`] compiled for AVX2 (the vote's bins are computed
-    /// eight at a time); without FMA, so that both give the same segments.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn segments_avx2(
-        &mut self,
-        edges: &mut [u8],
-        pixels: &[u32],
-        normals: Option<(&[u8], u32)>,
-        size: (usize, usize),
-        params: &HoughParams,
-        out: &mut Vec<Segment>,
-    ) {
-        self.segments_body(edges, pixels, normals, size, params, out);
-    }
-
+    /// [`Self::segments`]'s body, inlined into both of its builds.
     #[inline(always)]
     fn segments_body(
         &mut self,

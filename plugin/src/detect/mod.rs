@@ -9,6 +9,31 @@
 //! depth gradients miss. Its noise is also nearly independent of range, as
 //! the Kinect measures disparity. Every threshold is in `DetectorConfig`.
 
+/// Defines the method `$name(&mut self, args)` of `$owner`, which runs the
+/// `#[inline(always)]` method `$body` compiled a second time for AVX2 when
+/// the CPU has it (the per-pixel loops twice as wide as the baseline
+/// x86-64's SSE2), and as built otherwise. Without FMA, which would round
+/// differently: both give the same bits.
+macro_rules! with_avx2 {
+    ($owner:ty; $(#[$doc:meta])* $vis:vis fn $name:ident(&mut self $(, $arg:ident: $ty:ty)* $(,)?) => $body:ident) => {
+        $(#[$doc])*
+        #[allow(unsafe_code)]
+        $vis fn $name(&mut self $(, $arg: $ty)*) {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                #[target_feature(enable = "avx2")]
+                fn twin(this: &mut $owner $(, $arg: $ty)*) {
+                    this.$body($($arg),*)
+                }
+                // SAFETY: `twin` requires AVX2 alone, which this CPU has (checked just above).
+                unsafe { twin(self $(, $arg)*) };
+                return;
+            }
+            self.$body($($arg),*)
+        }
+    };
+}
+
 mod canny;
 mod hough;
 mod lines;
@@ -376,33 +401,14 @@ impl StairEdgeDetector {
         Ok(observed.ok())
     }
 
-    /// Alg. 1 lines 2-3: Canny on the vertical derivative of smoothed inverse
-    /// depth, then the boundary edges removed. Leaves the mask in `edges`
-    /// and its pixels in `found`.
-    ///
-    /// On x86-64 CPUs with AVX2 the per-pixel loops are compiled a second
-    /// time for it, twice as wide as the baseline's SSE2, and chosen at run
-    /// time. Without FMA, which would round differently: both give the same
-    /// bits.
-    #[allow(unsafe_code)]
-    fn prepare(&mut self, depth: &DepthImage, w: usize, h: usize) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: `prepare_avx2` requires AVX2 alone, which this CPU has (checked just above).
-            unsafe { self.prepare_avx2(depth, w, h) };
-            return;
-        }
-        self.prepare_pixels(depth, w, h);
+    with_avx2! { StairEdgeDetector;
+        /// Alg. 1 lines 2-3: Canny on the vertical derivative of smoothed inverse
+        /// depth, then the boundary edges removed. Leaves the mask in `edges`
+        /// and its pixels in `found`. With AVX2 where the CPU has it.
+        fn prepare(&mut self, depth: &DepthImage, w: usize, h: usize) => prepare_pixels
     }
 
-    /// [`Self::prepare_pixels`] compiled for AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn prepare_avx2(&mut self, depth: &DepthImage, w: usize, h: usize) {
-        self.prepare_pixels(depth, w, h);
-    }
-
-    /// Inlined into both [`Self::prepare`] and [`Self::prepare_avx2`], with the filters it calls.
+    /// [`Self::prepare`]'s body, inlined into both of its builds with the filters it calls.
     #[inline(always)]
     fn prepare_pixels(&mut self, depth: &DepthImage, w: usize, h: usize) {
         let input = &mut self.stages.canny_input;
