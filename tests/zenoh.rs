@@ -346,6 +346,11 @@ fn each_robot_writes_only_its_own_keys(sign_in: impl Fn(&str) -> Session) {
     // A viewer sees every put that the router lets through, in the order r1 sent them.
     let viewer = sign_in("viewer");
     let seen = viewer.declare_subscriber("stairway/**").wait().expect("subscriber");
+    // The merger's queryable answers once the router has its declarations, and a session's
+    // declarations reach the router in order: its subscriber is known by then. Without this a
+    // slow machine could let r1's puts through before the router routes them to the merger.
+    within(Duration::from_secs(10), || query::<FleetState>(&viewer, "stairway/fleet/state"))
+        .expect("the fleet merger's state never answered");
     let r1 = sign_in("r1");
     let put = |key: &str, bytes: Vec<u8>| {
         let p = r1.declare_publisher(key.to_owned()).wait().expect("publisher");
@@ -378,7 +383,7 @@ fn each_robot_writes_only_its_own_keys(sign_in: impl Fn(&str) -> Session) {
         let s = fleet.state();
         (s.stairways.len() == 2).then_some(s)
     })
-    .expect("the fleet took r1's update");
+    .unwrap_or_else(|| panic!("the fleet never took r1's update; it holds {:?}", fleet.state()));
     assert_eq!(state.robots.keys().collect::<Vec<_>>(), ["r1"]);
     assert!(state.stairways.iter().all(|s| s.robots.iter().all(|c| c.robot_id == "r1")));
 
