@@ -240,6 +240,28 @@ impl OccupancyTree {
         origin_m: [f64; 3],
         max_range_m: f64,
     ) -> Result<(), OctomapError> {
+        self.insert(points_m, origin_m, max_range_m, false)
+    }
+
+    /// [`Self::insert_cloud`] with one ray per leaf that points end in, cast
+    /// to the leaf's centre (OctoMap's `discretize`): the same hits, and
+    /// far fewer rays when several points of a dense cloud share a leaf.
+    pub fn insert_cloud_per_leaf(
+        &mut self,
+        points_m: &[[f64; 3]],
+        origin_m: [f64; 3],
+        max_range_m: f64,
+    ) -> Result<(), OctomapError> {
+        self.insert(points_m, origin_m, max_range_m, true)
+    }
+
+    fn insert(
+        &mut self,
+        points_m: &[[f64; 3]],
+        origin_m: [f64; 3],
+        max_range_m: f64,
+        discretize: bool,
+    ) -> Result<(), OctomapError> {
         let mut err = new_error();
         // SAFETY: `[[f64; 3]]` is contiguous x, y, z triples, `points_m.len()` of them.
         let code = unsafe {
@@ -249,7 +271,7 @@ impl OccupancyTree {
                 points_m.len(),
                 origin_m.as_ptr(),
                 max_range_m,
-                0,
+                i32::from(discretize),
                 &mut err,
             )
         };
@@ -456,6 +478,22 @@ mod tests {
         let (lo, hi) = tree.extent_m().unwrap();
         assert!(lo[0] < 0.05 && hi[0] > 3.0 && hi[0] < 3.1, "{lo:?} {hi:?}");
         assert!(tree.leaves().iter().any(|l| l.probability() > 0.5));
+    }
+
+    #[test]
+    fn one_ray_per_leaf_marks_what_one_ray_per_point_marks() {
+        // 25 points in one 5 cm leaf, 3 m away.
+        let dense: Vec<[f64; 3]> =
+            (0..25).map(|k| [3.01 + 0.001 * (k % 5) as f64, 0.01 + 0.008 * (k / 5) as f64, 0.21]).collect();
+        let (mut every, mut per_leaf) = (OccupancyTree::new(0.05).unwrap(), OccupancyTree::new(0.05).unwrap());
+        every.insert_cloud(&dense, [0.0, 0.0, 0.2], 10.0).unwrap();
+        per_leaf.insert_cloud_per_leaf(&dense, [0.0, 0.0, 0.2], 10.0).unwrap();
+        for x in [0.5, 1.0, 2.0, 2.9, 3.02] {
+            let (a, b) = (every.query([x, 0.02, 0.21]), per_leaf.query([x, 0.02, 0.21]));
+            assert_eq!(a.0, b.0, "at x = {x}");
+            assert!((a.1 - b.1).abs() < 1e-6, "at x = {x}: {} against {}", a.1, b.1);
+        }
+        assert_eq!(per_leaf.query([3.02, 0.02, 0.21]).0, Occupancy::Occupied);
     }
 
     #[test]

@@ -24,11 +24,17 @@ pub struct OctreeConfig {
     /// 2.1 cm at 2 m; the voxel filter a pipeline puts in front of
     /// `octomap_server`). Every 4th pixel cost 6 % more of `stairway run`'s time.
     pub pixel_stride: u32,
+    /// One ray per leaf that rays end in, to the leaf's centre, instead of
+    /// one per pixel (OctoMap's `discretize`). Default `true`: a near
+    /// surface puts several of the pixels in one 5 cm leaf (at 2 m, about
+    /// five), and with one ray per pixel the octree took 9 % more of
+    /// `stairway run`'s time on the office, for the same report.
+    pub ray_per_leaf: bool,
 }
 
 impl Default for OctreeConfig {
     fn default() -> Self {
-        Self { resolution_m: 0.05, max_range_m: 4.5, pixel_stride: 6 }
+        Self { resolution_m: 0.05, max_range_m: 4.5, pixel_stride: 6, ray_per_leaf: true }
     }
 }
 
@@ -79,7 +85,11 @@ impl OctreeMap {
             }
         }
         let o = map_from_camera.translation.vector;
-        self.tree.insert_cloud(&self.points, [o.x, o.y, o.z], far)?;
+        if self.config.ray_per_leaf {
+            self.tree.insert_cloud_per_leaf(&self.points, [o.x, o.y, o.z], far)?;
+        } else {
+            self.tree.insert_cloud(&self.points, [o.x, o.y, o.z], far)?;
+        }
         Ok(self.points.len())
     }
 
