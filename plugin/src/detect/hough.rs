@@ -71,6 +71,7 @@ pub struct Hough {
     offset: f32,
     points: Vec<u32>,
     found: Vec<(f32, f32)>,
+    found_before: Vec<(f32, f32)>,
     rhos: usize,
 }
 
@@ -225,10 +226,20 @@ impl Hough {
     ) -> Option<Segment> {
         let mut dir = dir;
         let mut found = std::mem::take(&mut self.found);
+        let mut before = std::mem::take(&mut self.found_before);
+        before.clear();
         for _ in 0..3 {
             walk(edges, w, h, start, dir, params.max_gap_px, &mut found);
+            // The same pixels as the walk before: the refit gives the direction that found
+            // them, so a further walk would find them again.
+            if found == before {
+                break;
+            }
             dir = refit(&found).unwrap_or(dir);
+            std::mem::swap(&mut found, &mut before);
         }
+        // `before` holds the last walk's pixels, refitted (or found twice).
+        std::mem::swap(&mut found, &mut before);
         let along = |p: &(f32, f32)| (p.0 - start.0) * dir.0 + (p.1 - start.1) * dir.1;
         let lo = found.iter().min_by(|a, b| along(a).total_cmp(&along(b))).copied().unwrap_or(start);
         let hi = found.iter().max_by(|a, b| along(a).total_cmp(&along(b))).copied().unwrap_or(start);
@@ -244,6 +255,7 @@ impl Hough {
             }
         }
         self.found = found;
+        self.found_before = before;
         long.then_some(seg)
     }
 }
