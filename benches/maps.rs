@@ -1,9 +1,10 @@
 #![allow(missing_docs)]
 //! Map update speed (issue 5): one simulated 640 x 480 Kinect frame of the
-//! two-floor office into the OctoMap tree (every 4th pixel each way, rays
-//! to 4.5 m, as `octomap_server` gets a voxel-filtered cloud) and into the
-//! elevation grid (every 4th pixel), one thread, cycling over 40 frames of
-//! the sweep into maps that already hold them.
+//! two-floor office into the OctoMap tree (the default `OctreeConfig`:
+//! every 6th pixel each way, one ray per leaf, rays to 4.5 m, as
+//! `octomap_server` gets a voxel-filtered cloud) and into the elevation grid
+//! (every 4th pixel), one thread, cycling over 40 frames of the sweep into
+//! maps that already hold them.
 
 use std::path::Path;
 
@@ -31,7 +32,7 @@ fn maps(c: &mut Criterion) {
         octree.tree().memory_bytes() as f64 / 1e6
     );
     let mut k = 0;
-    c.bench_function("octree insert 640x480 frame (stride 4, 4.5 m)", |b| {
+    c.bench_function("octree insert 640x480 frame (stride 6, a ray per leaf, 4.5 m)", |b| {
         b.iter(|| {
             k = (k + 1) % frames.len();
             octree.insert_depth(&frames[k].depth, &camera, &frames[k].map_from_camera).expect("insert")

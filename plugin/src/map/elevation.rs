@@ -106,8 +106,9 @@ impl ElevationMap {
     ) -> FusionCounts {
         let mut counts = FusionCounts::default();
         let s = self.config.pixel_stride.max(1) as usize;
-        let cam_z = map_from_camera.translation.vector.z;
-        let rot = map_from_camera.rotation;
+        let t = map_from_camera.translation.vector;
+        // The rotation as a matrix, once: two quaternion products per pixel cost a third of the fusion.
+        let rot = *map_from_camera.rotation.to_rotation_matrix().matrix();
         let pixel_angle = 1.0 / camera.fx;
         for v in (0..depth.height()).step_by(s) {
             for u in (0..depth.width()).step_by(s) {
@@ -115,18 +116,21 @@ impl ElevationMap {
                     continue;
                 };
                 let ray = camera.ray(f64::from(u), f64::from(v));
-                let p = map_from_camera * nalgebra::Point3::from(ray * z);
-                let range = ray.norm() * z;
+                let turned = rot * ray;
+                let p = turned * z + t;
+                let norm = ray.norm();
+                let range = norm * z;
                 let cell = self.geometry.cell_of([p.x, p.y]);
                 let (Some(cell), true, true) =
-                    (cell, range <= self.config.max_range_m, p.z <= cam_z + self.config.max_height_above_camera_m)
+                    (cell, range <= self.config.max_range_m, p.z <= t.z + self.config.max_height_above_camera_m)
                 else {
                     counts.dropped += 1;
                     continue;
                 };
-                let dir = rot * ray.normalize();
-                let axial = kinect_sigma_m(z) * dir.z.abs();
-                let lateral = range * pixel_angle * (1.0 - dir.z * dir.z).sqrt();
+                // The vertical component of the unit viewing ray.
+                let dir_z = turned.z / norm;
+                let axial = kinect_sigma_m(z) * dir_z.abs();
+                let lateral = range * pixel_angle * (1.0 - dir_z * dir_z).sqrt();
                 let var = (axial * axial + lateral * lateral).max(self.config.min_variance_m2);
                 self.update(self.geometry.index(cell), p.z, var, &mut counts);
             }

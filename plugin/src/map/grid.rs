@@ -47,8 +47,10 @@ impl GridGeometry {
 
     /// The cell holding the map-frame point `xy`, if inside the grid.
     pub fn cell_of(&self, xy_m: [f64; 2]) -> Option<CellIndex> {
-        let c = ((xy_m[0] - self.origin_m[0]) / self.resolution_m).floor();
-        let r = ((xy_m[1] - self.origin_m[1]) / self.resolution_m).floor();
+        // Not negative (which NaN is not either), the float truncates to its floor: no `floor`
+        // call, which is a library call on the baseline x86-64 target.
+        let c = (xy_m[0] - self.origin_m[0]) / self.resolution_m;
+        let r = (xy_m[1] - self.origin_m[1]) / self.resolution_m;
         let inside = c >= 0.0 && r >= 0.0 && (c as usize) < self.cols && (r as usize) < self.rows;
         inside.then_some(CellIndex { col: c as usize, row: r as usize })
     }
