@@ -223,8 +223,11 @@ pub fn write(r: &RunResult, out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Frames decoded ahead of the pipeline, at most.
-const READ_AHEAD: usize = 8;
+/// Frames decoded, and frames detected, ahead of the pipeline, at most:
+/// 16 rather than 8 took the office from 305-312 to 311-338 frames/s (the
+/// octree's frames and the detector's cluttered ones come in bursts), for
+/// 10 MB more.
+const READ_AHEAD: usize = 16;
 
 /// A finished run whose outputs are not written yet.
 pub struct Recording {
@@ -246,9 +249,10 @@ impl Recording {
 
 /// Runs the pipeline, recording the input depth into `out/results.mcap`
 /// (every 10th frame) as it goes; [`Recording::finish`] writes the rest.
-/// The frames are read, decoded and run through the detector on a second
-/// thread, up to `READ_AHEAD` frames ahead, so that decoding (PNG, CDR,
-/// decompression) and detection overlap with the maps and the modeler.
+/// The frames are read and decoded on a second thread and run through the
+/// detector on a third, each up to `READ_AHEAD` frames ahead, so that
+/// decoding (PNG, CDR, decompression) and detection overlap with the maps
+/// and the modeler.
 pub fn run_into(
     frames: impl Iterator<Item = Result<InputFrame, crate::pipeline::FrameSkip>> + Send,
     frame_id: &str,

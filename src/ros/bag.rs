@@ -693,29 +693,31 @@ pub fn depth_of(image: &Image, camera: &PinholeCamera) -> Result<DepthImage, Fra
         )));
     }
     let big = image.is_bigendian != 0;
-    let mut data = Vec::with_capacity(w * h);
-    for row in 0..h {
-        let line = &image.data[row * step..row * step + w * bytes];
-        if bytes == 2 {
-            data.extend(line.chunks_exact(2).map(|c| {
-                let v = if big { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) };
-                if v == 0 {
-                    0.0
-                } else {
-                    f32::from(v) / 1000.0
-                }
-            }));
-        } else {
-            data.extend(line.chunks_exact(4).map(|c| {
-                let a = [c[0], c[1], c[2], c[3]];
-                let v = if big { f32::from_be_bytes(a) } else { f32::from_le_bytes(a) };
-                if v.is_finite() && v > 0.0 {
-                    v
-                } else {
-                    0.0
-                }
-            }));
-        }
+    let mut data = vec![0.0f32; w * h];
+    // One loop per layout, with nothing to decide per pixel, so that each vectorises.
+    let rows = data.chunks_exact_mut(w.max(1)).zip(image.data.chunks(step.max(1)));
+    match (bytes, big) {
+        (2, false) => rows.for_each(|(out, line)| millimetres(out, line, u16::from_le_bytes)),
+        (2, true) => rows.for_each(|(out, line)| millimetres(out, line, u16::from_be_bytes)),
+        (_, false) => rows.for_each(|(out, line)| metres(out, line, f32::from_le_bytes)),
+        (_, true) => rows.for_each(|(out, line)| metres(out, line, f32::from_be_bytes)),
     }
     DepthImage::new(image.width, image.height, data).map_err(|e| bad(e.to_string()))
+}
+
+/// A row of `16UC1` millimetres into metres (0, no reading, stays 0).
+#[inline(always)]
+fn millimetres(out: &mut [f32], line: &[u8], read: impl Fn([u8; 2]) -> u16) {
+    for (o, c) in out.iter_mut().zip(line.chunks_exact(2)) {
+        *o = f32::from(read([c[0], c[1]])) / 1000.0;
+    }
+}
+
+/// A row of `32FC1` metres; anything not finite and positive becomes 0 (no reading).
+#[inline(always)]
+fn metres(out: &mut [f32], line: &[u8], read: impl Fn([u8; 4]) -> f32) {
+    for (o, c) in out.iter_mut().zip(line.chunks_exact(4)) {
+        let v = read([c[0], c[1], c[2], c[3]]);
+        *o = if v.is_finite() && v > 0.0 { v } else { 0.0 };
+    }
 }
