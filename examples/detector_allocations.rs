@@ -1,6 +1,6 @@
 //! Counts the heap allocations the detector makes per frame once it is warm
 //! (issue 3: "no heap allocation per frame after the first"). It runs
-//! Algorithm 1 over 60 simulated frames of the Building 1 Front sweep once
+//! Algorithm 1 over 60 simulated frames of the Building 1 Front sweep twice
 //! to size its buffers, then again, counting each frame's allocations and
 //! allocated bytes with a counting global allocator, and prints the median,
 //! the 90th percentile and the largest, for the frames with a detection and
@@ -56,8 +56,8 @@ fn main() -> anyhow::Result<()> {
     let camera = sim.config().camera;
     let mut detector = StairEdgeDetector::new(DetectorConfig::default())?;
     let up = |f: &stairway::sim::SimFrame| f.map_from_camera.rotation.inverse() * nalgebra::Vector3::z();
-    println!("{} frames of building1-front: one pass to warm the detector, then one counted", frames.len());
-    for f in &frames {
+    println!("{} frames of building1-front: two passes to warm the detector, then one counted", frames.len());
+    for f in frames.iter().chain(&frames) {
         detector.detect(&f.depth, &camera, Some(up(f)))?;
     }
     let (mut with, mut without) = (Vec::new(), Vec::new());

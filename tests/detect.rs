@@ -104,3 +104,74 @@ fn negatives_give_no_detection_in_500_frames_each() {
     }
     assert!(failures.is_empty(), "{failures:?}");
 }
+
+/// The system allocator, counting each thread's allocations (a test's own
+/// allocations, whatever other tests do on their threads meanwhile).
+struct CountingAllocator;
+
+thread_local! {
+    static ALLOCATIONS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+fn count_one() {
+    // A const-initialised Cell has no destructor, so this holds even while a thread exits.
+    let _counted = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
+}
+
+// SAFETY: every call goes unchanged to the system allocator, which upholds
+// `GlobalAlloc`'s contract; the counter is a thread-local Cell that allocates nothing.
+#[allow(unsafe_code)]
+unsafe impl std::alloc::GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        count_one();
+        // SAFETY: the caller's layout, as `alloc` requires.
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        // SAFETY: `ptr` came from `System` with `layout`.
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new_size: usize) -> *mut u8 {
+        count_one();
+        // SAFETY: as for `dealloc`, and `new_size` is the caller's.
+        unsafe { std::alloc::System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+#[test]
+fn a_warm_detector_allocates_only_the_observations_it_returns() {
+    let b = building::load(Path::new("maps/paper-trials/building1-front.toml")).unwrap();
+    let sim = Simulation::new(&b, SimConfig { max_frames: Some(600), ..SimConfig::default() }).unwrap();
+    let camera = sim.config().camera;
+    let mut scratch = SimScratch::default();
+    let frames: Vec<_> = (0..sim.len()).step_by(15).filter_map(|k| sim.frame(k, &mut scratch)).collect();
+    let ups: Vec<_> = frames.iter().map(|f| f.map_from_camera.rotation.inverse() * nalgebra::Vector3::z()).collect();
+    let mut detector = StairEdgeDetector::new(DetectorConfig::default()).unwrap();
+    // Two passes size the buffers.
+    for _ in 0..2 {
+        for (f, up) in frames.iter().zip(&ups) {
+            detector.detect(&f.depth, &camera, Some(*up)).unwrap();
+        }
+    }
+    let (mut with, mut without) = (Vec::with_capacity(frames.len()), Vec::with_capacity(frames.len()));
+    for (f, up) in frames.iter().zip(&ups) {
+        let before = ALLOCATIONS.with(std::cell::Cell::get);
+        let seen = detector.detect(&f.depth, &camera, Some(*up)).unwrap().is_some();
+        let made = ALLOCATIONS.with(std::cell::Cell::get) - before;
+        if seen { &mut with } else { &mut without }.push(made);
+    }
+    assert!(
+        with.len() >= 10 && without.len() >= 5,
+        "{} frames with a detection, {} without",
+        with.len(),
+        without.len()
+    );
+    assert!(without.iter().all(|&n| n == 0), "allocations in frames without a detection: {without:?}");
+    // The observation's points and its lines, nothing else.
+    assert!(with.iter().all(|&n| n == 2), "allocations per detection: {with:?}");
+}

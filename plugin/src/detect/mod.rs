@@ -250,6 +250,66 @@ pub struct StairEdgeDetector {
     keep_stages: bool,
     stages: Stages,
     rejection: Option<Rejection>,
+    lines: LineScratch,
+}
+
+/// The line stage's buffers, kept from one frame to the next so that a
+/// warm detector allocates only the observation it returns.
+#[derive(Debug, Default)]
+struct LineScratch {
+    /// The merged image segments, and an order of segments or edges (the merges' sorts).
+    merged: Vec<Segment>,
+    order: Vec<usize>,
+    /// The edges measured in 3D; the edges joined by `merge_same_edges`; the flight kept.
+    edges: Vec<Edge3>,
+    joined: Vec<Edge3>,
+    kept: Vec<Edge3>,
+    /// Each edge's ground direction \[deg\].
+    directions: Vec<f64>,
+    points: PointScratch,
+    /// The direction bins' edges, one bin's extents along it, its stacks, a stack's edges.
+    groups: lines::IndexLists,
+    group_scratch: lines::GroupScratch,
+    extents: Vec<(f64, f64)>,
+    stacks: lines::IndexLists,
+    stack_scratch: lines::StackScratch,
+    members: Vec<usize>,
+    /// The longest flight so far and the one of the stack at hand.
+    best: Vec<usize>,
+    chain: ChainScratch,
+}
+
+/// The buffers of one line's 3D points.
+#[derive(Debug, Default)]
+struct PointScratch {
+    /// Point buffers of edges no longer in use, for the next edges.
+    spare: Vec<Vec<Point3<f64>>>,
+    /// `(t, point)` samples along the line.
+    samples: Vec<(f64, Point3<f64>)>,
+    /// The slopes, then the offsets, of its depth profile.
+    values: Vec<f64>,
+}
+
+impl PointScratch {
+    /// The spare buffer that best fits `need` points (the smallest that
+    /// holds them), or a new one for twice as many, so that an edge joined
+    /// with another later mostly fits too.
+    fn take(spare: &mut Vec<Vec<Point3<f64>>>, need: usize) -> Vec<Point3<f64>> {
+        let fits = (0..spare.len()).filter(|&k| spare[k].capacity() >= need).min_by_key(|&k| spare[k].capacity());
+        match fits {
+            Some(k) => {
+                let mut points = spare.swap_remove(k);
+                points.clear();
+                points
+            }
+            None => Vec::with_capacity(2 * need),
+        }
+    }
+
+    /// Keeps the point buffers of `edges` for reuse, emptying it.
+    fn recycle(&mut self, edges: &mut Vec<Edge3>) {
+        self.spare.extend(edges.drain(..).map(|e| e.points).filter(|p| p.capacity() > 0));
+    }
 }
 
 impl StairEdgeDetector {
@@ -287,6 +347,7 @@ impl StairEdgeDetector {
             keep_stages: false,
             stages: Stages::default(),
             rejection: None,
+            lines: LineScratch::default(),
         })
     }
 
@@ -348,19 +409,42 @@ impl StairEdgeDetector {
         let normals = directed.then_some((&self.normals[..], self.config.hough_window_deg));
         self.hough.segments(&mut self.edges, &self.found, normals, (w, h), &params, &mut self.stages.candidates);
         let c = &self.config;
-        let merged =
-            lines::merge_collinear(&self.stages.candidates, c.merge_angle_deg, c.merge_offset_px, c.merge_gap_px);
+        let LineScratch {
+            merged,
+            order,
+            edges,
+            joined,
+            kept,
+            directions,
+            points,
+            groups,
+            group_scratch,
+            extents,
+            stacks,
+            stack_scratch,
+            members,
+            best,
+            chain,
+        } = &mut self.lines;
+        // The last frame's edges give their point buffers back.
+        points.recycle(edges);
+        points.recycle(kept);
+        let merge = (c.merge_angle_deg, c.merge_offset_px, c.merge_gap_px);
+        lines::merge_collinear(&self.stages.candidates, merge, order, merged);
         let ground = GroundFrame::new(&up);
         let tilt_limit = c.max_edge_tilt_deg.to_radians().sin();
         // Alg. 1 line 7 moved forward: every merged line gets its 3D points,
         // so that direction and stacking are judged in 3D, where step edges
         // are parallel, rather than in the image, where perspective fans them out.
-        let mut edges: Vec<Edge3> = merged
-            .iter()
-            .filter_map(|s| Edge3::measure(s, None, depth, camera))
-            .filter(|e| e.direction.dot(&up).abs() <= tilt_limit && e.projects_onto_its_segment(camera))
-            .collect();
-        merge_same_edges(&mut edges, c.same_edge_m);
+        for s in merged.iter() {
+            let Some(e) = Edge3::measure(s, None, depth, camera, points) else { continue };
+            if e.direction.dot(&up).abs() <= tilt_limit && e.projects_onto_its_segment(camera) {
+                edges.push(e);
+            } else {
+                points.spare.push(e.points);
+            }
+        }
+        merge_same_edges(edges, (joined, order), &mut points.spare, c.same_edge_m);
         // The slope histogram, then the stacks: in every direction bin, each
         // set of lines that overlap one line along the bin's direction, and
         // the longest flight (`step_chain`) among them all wins (ties: the
@@ -368,35 +452,45 @@ impl StairEdgeDetector {
         // paper keeps the most populated bin's largest stack alone, which
         // loses a short flight to two long wall-floor lines, or to the
         // lines of a textured wall beside it.
-        let directions: Vec<f64> = edges.iter().map(|e| ground.azimuth_deg(&e.direction)).collect();
-        let mut best: Vec<usize> = Vec::new();
-        for group in lines::direction_groups(&directions, c.direction_bin_deg) {
+        directions.clear();
+        directions.extend(edges.iter().map(|e| ground.azimuth_deg(&e.direction)));
+        best.clear();
+        lines::direction_groups(directions, c.direction_bin_deg, group_scratch, groups);
+        for group in groups.iter() {
             let along = group.iter().map(|&i| &edges[i]).max_by(|a, b| a.length_m().total_cmp(&b.length_m()));
             let Some(along) = along.map(|e| e.direction) else { continue };
-            let extents: Vec<(f64, f64)> = group.iter().map(|&i| edges[i].extent_along(&along)).collect();
-            for stack in lines::stacked_sets(&extents) {
+            extents.clear();
+            extents.extend(group.iter().map(|&i| edges[i].extent_along(&along)));
+            lines::stacked_sets(extents, stack_scratch, stacks);
+            for stack in stacks.iter() {
                 // Largest first: a stack no larger than the best flight cannot beat it.
                 if stack.len() <= best.len() {
                     break;
                 }
-                let members: Vec<usize> = stack.into_iter().map(|j| group[j]).collect();
-                let chain = step_chain(&edges, &members, &up, c);
-                if chain.len() > best.len() {
-                    best = chain;
+                members.clear();
+                members.extend(stack.iter().map(|&j| group[j]));
+                step_chain(edges, members, &up, c, chain);
+                if chain.best.len() > best.len() {
+                    std::mem::swap(best, &mut chain.best);
                 }
             }
         }
-        let mut kept: Vec<Edge3> = best.into_iter().map(|i| std::mem::take(&mut edges[i])).collect();
+        kept.extend(best.iter().map(|&i| std::mem::take(&mut edges[i])));
         self.stages.kept.extend(kept.iter().map(|e| e.image));
         if kept.len() < c.min_lines {
             self.rejection = Some(Rejection::TooFewLines { lines: kept.len() });
             return Ok(None);
         }
         if c.overlap_window_only {
+            // The paper's window: each kept line measured again within it.
             let window = overlap_window(&self.stages.kept);
-            kept = kept.iter().filter_map(|e| Edge3::measure(&e.image, Some(window), depth, camera)).collect();
+            for e in kept.drain(..) {
+                joined.extend(Edge3::measure(&e.image, Some(window), depth, camera, points));
+                points.spare.push(e.points);
+            }
+            std::mem::swap(kept, joined);
         }
-        let observed = self.observe(kept, &up);
+        let observed = Self::observe(&self.config, kept, &up);
         self.rejection = observed.as_ref().err().copied();
         Ok(observed.ok())
     }
@@ -430,22 +524,22 @@ impl StairEdgeDetector {
     }
 
     /// Alg. 1 lines 8-11: the plane through the kept edges and its pitch.
-    fn observe(&self, kept: Vec<Edge3>, up: &Vector3<f64>) -> Result<EdgeObservation, Rejection> {
-        if kept.len() < self.config.min_lines {
+    fn observe(config: &DetectorConfig, kept: &[Edge3], up: &Vector3<f64>) -> Result<EdgeObservation, Rejection> {
+        if kept.len() < config.min_lines {
             return Err(Rejection::TooFewEdges { edges: kept.len() });
         }
         let bbox = lines::bounding_box(kept.iter().map(|e| &e.image));
-        let points: Vec<Point3<f64>> = kept.iter().flat_map(|e| e.points.iter().copied()).collect();
+        // The observation's own two allocations (its points and its lines), each made once at its size.
+        let mut points: Vec<Point3<f64>> = Vec::with_capacity(kept.iter().map(|e| e.points.len()).sum());
+        points.extend(kept.iter().flat_map(|e| e.points.iter().copied()));
         let plane = Plane::fit(&points).ok_or(Rejection::NoPlane)?;
         let pitch = plane.normal.dot(up).abs().clamp(0.0, 1.0).acos();
         let pitch_deg = pitch.to_degrees();
-        if pitch_deg < self.config.min_pitch_deg || pitch_deg > self.config.max_pitch_deg {
+        if pitch_deg < config.min_pitch_deg || pitch_deg > config.max_pitch_deg {
             return Err(Rejection::Pitch { pitch_deg });
         }
-        let lines = kept
-            .into_iter()
-            .map(|e| EdgeLine { image: e.image, ends_in_camera: e.ends, support: e.points.len() })
-            .collect();
+        let lines =
+            kept.iter().map(|e| EdgeLine { image: e.image, ends_in_camera: e.ends, support: e.points.len() }).collect();
         Ok(EdgeObservation { points_in_camera: points, lines, plane, pitch_rad: pitch, bbox_px: bbox })
     }
 }
@@ -494,8 +588,26 @@ impl Edge3 {
     /// The 3D points along `s` and the line through them, or `None` with
     /// fewer than 10 points. Points more than 5 cm off the first fit (depth
     /// from beside the edge) are dropped and the line refit.
-    fn measure(s: &Segment, window: Option<(f32, f32)>, depth: &DepthImage, camera: &PinholeCamera) -> Option<Self> {
-        let mut edge = Self::fit(*s, edge_points(s, window, depth, camera))?;
+    /// The points go into a buffer from `scratch`'s spares; a line that
+    /// gives no edge returns its buffer there.
+    fn measure(
+        s: &Segment,
+        window: Option<(f32, f32)>,
+        depth: &DepthImage,
+        camera: &PinholeCamera,
+        scratch: &mut PointScratch,
+    ) -> Option<Self> {
+        // As many as the samples the segment can give.
+        let mut points = PointScratch::take(&mut scratch.spare, s.length().ceil() as usize + 1);
+        edge_points(s, window, depth, camera, (&mut scratch.samples, &mut scratch.values), &mut points);
+        let give_back = |spare: &mut Vec<Vec<Point3<f64>>>, points| {
+            spare.push(points);
+            None
+        };
+        let mut edge = match Self::fit(*s, points) {
+            Ok(edge) => edge,
+            Err(points) => return give_back(&mut scratch.spare, points),
+        };
         let before = edge.points.len();
         let (centroid, direction) = (edge.centroid, edge.direction);
         edge.points.retain(|p| {
@@ -503,23 +615,25 @@ impl Edge3 {
             (d - direction * d.dot(&direction)).norm() <= 0.05
         });
         if edge.points.len() == before {
-            Some(edge)
-        } else {
-            Self::fit(*s, edge.points)
+            return Some(edge);
+        }
+        match Self::fit(*s, edge.points) {
+            Ok(edge) => Some(edge),
+            Err(points) => give_back(&mut scratch.spare, points),
         }
     }
 
-    /// The line through `points` (at least 10).
-    fn fit(image: Segment, points: Vec<Point3<f64>>) -> Option<Self> {
+    /// The line through `points` (at least 10), or the points back.
+    fn fit(image: Segment, points: Vec<Point3<f64>>) -> Result<Self, Vec<Point3<f64>>> {
         if points.len() < 10 {
-            return None;
+            return Err(points);
         }
-        let (centroid, direction) = principal_axis(&points)?;
+        let Some((centroid, direction)) = principal_axis(&points) else { return Err(points) };
         let t = |p: &Point3<f64>| (p - centroid).dot(&direction);
         let lo = points.iter().map(t).fold(f64::INFINITY, f64::min);
         let hi = points.iter().map(t).fold(f64::NEG_INFINITY, f64::max);
         let ends = [centroid + direction * lo, centroid + direction * hi];
-        Some(Self { image, points, centroid, direction, ends })
+        Ok(Self { image, points, centroid, direction, ends })
     }
 
     /// Whether the 3D line lies along its image segment: its ends project
@@ -553,14 +667,18 @@ impl Edge3 {
 /// plane (a railing's bars, a shelf's boards, the two edges of one bar) or
 /// one behind the other at one height form no such chain. Both directions
 /// across the edges are tried. Returned as indices, top first.
-fn step_chain(edges: &[Edge3], members: &[usize], up: &Vector3<f64>, c: &DetectorConfig) -> Vec<usize> {
+///
+/// The chain goes into `scratch.best`.
+fn step_chain(edges: &[Edge3], members: &[usize], up: &Vector3<f64>, c: &DetectorConfig, scratch: &mut ChainScratch) {
+    let ChainScratch { order, length, previous, best } = scratch;
+    best.clear();
     let longest = members.iter().map(|&i| &edges[i]).max_by(|a, b| a.length_m().total_cmp(&b.length_m()));
-    let Some(longest) = longest else { return Vec::new() };
-    let Some(across) = up.cross(&longest.direction).try_normalize(1e-9) else { return Vec::new() };
-    let mut order: Vec<usize> = members.to_vec();
+    let Some(longest) = longest else { return };
+    let Some(across) = up.cross(&longest.direction).try_normalize(1e-9) else { return };
+    order.clear();
+    order.extend_from_slice(members);
     let height = |i: usize| edges[i].centroid.coords.dot(up);
     order.sort_by(|&a, &b| height(a).total_cmp(&height(b)));
-    let mut best: Vec<usize> = Vec::new();
     for sign in [1.0, -1.0] {
         let run = |i: usize| sign * edges[i].centroid.coords.dot(&across);
         let links = |i: usize, j: usize| {
@@ -569,8 +687,10 @@ fn step_chain(edges: &[Edge3], members: &[usize], up: &Vector3<f64>, c: &Detecto
         };
         // Longest path in the DAG of links, by height order.
         let n = order.len();
-        let mut length = vec![1usize; n];
-        let mut previous = vec![usize::MAX; n];
+        length.clear();
+        length.resize(n, 1);
+        previous.clear();
+        previous.resize(n, usize::MAX);
         for j in 0..n {
             for i in 0..j {
                 if links(order[i], order[j]) && length[i] + 1 > length[j] {
@@ -591,7 +711,15 @@ fn step_chain(edges: &[Edge3], members: &[usize], up: &Vector3<f64>, c: &Detecto
             }
         }
     }
-    best
+}
+
+/// [`step_chain`]'s buffers, and its chain.
+#[derive(Debug, Default)]
+struct ChainScratch {
+    order: Vec<usize>,
+    length: Vec<usize>,
+    previous: Vec<usize>,
+    best: Vec<usize>,
 }
 
 /// Centroid and principal direction of a point set.
@@ -607,30 +735,54 @@ fn principal_axis(points: &[Point3<f64>]) -> Option<(Point3<f64>, Vector3<f64>)>
 /// either side of a depth jump, or pieces the image merge missed): parallel
 /// within 5 deg, and each one's centroid within `distance_m` of the other's
 /// line. The joined edge keeps the longer one's image segment.
-fn merge_same_edges(edges: &mut Vec<Edge3>, distance_m: f64) {
-    edges.sort_by_key(|e| std::cmp::Reverse(e.points.len()));
-    let mut out: Vec<Edge3> = Vec::with_capacity(edges.len());
+/// `out` and `order` are scratch; the point buffers of the edges joined
+/// into others go to `spare`.
+fn merge_same_edges(
+    edges: &mut Vec<Edge3>,
+    (out, order): (&mut Vec<Edge3>, &mut Vec<usize>),
+    spare: &mut Vec<Vec<Point3<f64>>>,
+    distance_m: f64,
+) {
+    // Most points first, ties in the given order: a stable sort, without the
+    // scratch a stable sort of many edges allocates.
+    order.clear();
+    order.extend(0..edges.len());
+    order.sort_unstable_by_key(|&i| (std::cmp::Reverse(edges[i].points.len()), i));
+    out.clear();
     let cos_limit = 5f64.to_radians().cos();
     let off = |e: &Edge3, p: &Point3<f64>| {
         let d = p - e.centroid;
         (d - e.direction * d.dot(&e.direction)).norm()
     };
-    'next: for e in edges.drain(..) {
+    'next: for e in order.iter().map(|&i| std::mem::take(&mut edges[i])) {
         for o in out.iter_mut() {
             if o.direction.dot(&e.direction).abs() >= cos_limit
                 && off(o, &e.centroid) <= distance_m
                 && off(&e, &o.centroid) <= distance_m
             {
                 let mut points = std::mem::take(&mut o.points);
+                let need = points.len() + e.points.len();
+                if points.capacity() < need {
+                    // Into a spare that holds both, rather than growing this one.
+                    let mut roomy = PointScratch::take(spare, need);
+                    roomy.extend_from_slice(&points);
+                    spare.push(std::mem::replace(&mut points, roomy));
+                }
                 points.extend_from_slice(&e.points);
+                spare.push(e.points);
                 let image = o.image;
-                *o = Edge3::fit(image, points).unwrap_or_default();
+                *o = Edge3::fit(image, points).unwrap_or_else(|points| {
+                    spare.push(points);
+                    Edge3::default()
+                });
                 continue 'next;
             }
         }
         out.push(e);
     }
-    *edges = out;
+    // All taken: only empty edges are left.
+    edges.clear();
+    std::mem::swap(edges, out);
 }
 
 /// Alg. 1 line 3: drops the edge pixels within `radius` of a hole in the
@@ -664,14 +816,18 @@ fn overlap_window(kept: &[Segment]) -> (f32, f32) {
 /// the riser behind it. Readings off the line's depth profile are dropped
 /// ([`on_depth_profile`]): where the line runs into a nearer surface (a wall
 /// beside the flight), a few of them would pull the first 3D fit off the edge.
+///
+/// The points go into `points`; `samples` and `values` are scratch.
 fn edge_points(
     s: &Segment,
     window: Option<(f32, f32)>,
     depth: &DepthImage,
     camera: &PinholeCamera,
-) -> Vec<Point3<f64>> {
+    (samples, values): (&mut Vec<(f64, Point3<f64>)>, &mut Vec<f64>),
+    points: &mut Vec<Point3<f64>>,
+) {
     let steps = s.length().ceil() as usize;
-    let mut samples = Vec::with_capacity(steps + 1);
+    samples.clear();
     for k in 0..=steps {
         let t = if steps == 0 { 0.0 } else { k as f32 / steps as f32 };
         let (x, y) = (s.a[0] + t * (s.b[0] - s.a[0]), s.a[1] + t * (s.b[1] - s.a[1]));
@@ -689,8 +845,9 @@ fn edge_points(
             samples.push((f64::from(t), camera.back_project(u as f64, vv as f64, f64::from(z))));
         }
     }
-    on_depth_profile(&mut samples, DEPTH_PROFILE_TOLERANCE);
-    samples.into_iter().map(|(_, p)| p).collect()
+    on_depth_profile(samples, values, DEPTH_PROFILE_TOLERANCE);
+    points.clear();
+    points.extend(samples.iter().map(|&(_, p)| p));
 }
 
 /// How far a reading may lie from its line's depth profile, as a fraction of its depth.
@@ -702,21 +859,24 @@ const DEPTH_PROFILE_TOLERANCE: f64 = 0.05;
 /// along its projection; the profile is that affine function, fitted
 /// robustly (Theil-Sen on the pairs half the samples apart, which holds
 /// with up to a quarter of them off it). Fewer than 10 samples, or more
-/// than a tenth off the profile, are kept as they are.
-fn on_depth_profile(samples: &mut Vec<(f64, Point3<f64>)>, tolerance: f64) {
+/// than a tenth off the profile, are kept as they are. `values` is scratch.
+fn on_depth_profile(samples: &mut Vec<(f64, Point3<f64>)>, values: &mut Vec<f64>, tolerance: f64) {
     let n = samples.len();
     if n < 10 {
         return;
     }
     let half = n / 2;
     let inverse = |i: usize| 1.0 / samples[i].1.z;
-    let mut slopes: Vec<f64> = (0..n - half)
-        .filter(|&i| samples[i + half].0 > samples[i].0)
-        .map(|i| (inverse(i + half) - inverse(i)) / (samples[i + half].0 - samples[i].0))
-        .collect();
-    let Some(slope) = median(&mut slopes) else { return };
-    let mut offsets: Vec<f64> = (0..n).map(|i| inverse(i) - slope * samples[i].0).collect();
-    let Some(offset) = median(&mut offsets) else { return };
+    values.clear();
+    values.extend(
+        (0..n - half)
+            .filter(|&i| samples[i + half].0 > samples[i].0)
+            .map(|i| (inverse(i + half) - inverse(i)) / (samples[i + half].0 - samples[i].0)),
+    );
+    let Some(slope) = median(values) else { return };
+    values.clear();
+    values.extend((0..n).map(|i| inverse(i) - slope * samples[i].0));
+    let Some(offset) = median(values) else { return };
     let on = |(t, p): &(f64, Point3<f64>)| {
         let w = offset + slope * t;
         // A profile that reaches no positive depth keeps nothing there.
