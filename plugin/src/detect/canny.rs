@@ -212,38 +212,47 @@ pub fn suppress_and_link(
     }
     let (low2, high2) = (low * low, high * high);
     // Magnitudes are never negative, so their bit patterns order like the
-    // floats and a block's maximum is a vectorised integer reduction.
+    // floats and a block's maximum is a vectorised integer reduction: wide
+    // blocks first, as most have no candidate at all, then narrow ones.
     let low_bits = low2.to_bits();
-    const TAN_22_5: f32 = 0.414_213_57;
-    const TAN_67_5: f32 = 2.414_213_6;
-    const BLOCK: usize = 16;
+    let below = |block: &[f32]| block.iter().fold(0u32, |a, m| a.max(m.to_bits())) < low_bits;
+    let mut marks = [0u8; BLOCK];
     for v in 1..h - 1 {
         let row = &magnitude[v * w..(v + 1) * w];
-        for (b, block) in row.chunks(BLOCK).enumerate() {
-            if block.iter().fold(0u32, |a, m| a.max(m.to_bits())) < low_bits {
+        for (c, chunk) in row.chunks(WIDE).enumerate() {
+            if below(chunk) {
                 continue;
             }
-            for (j, &m) in block.iter().enumerate() {
-                let u = b * BLOCK + j;
-                if m < low2 || u == 0 || u == w - 1 {
+            for (b, block) in chunk.chunks(BLOCK).enumerate() {
+                if below(block) {
                     continue;
                 }
-                let k = v * w + u;
-                let (gx, gy) = sobel(&image[(v - 1) * w..], &image[v * w..], &image[(v + 1) * w..], u);
-                let (ax, ay) = (gx.abs(), gy.abs());
-                let (a, b) = if ay <= TAN_22_5 * ax {
-                    (k - 1, k + 1)
-                } else if ay >= TAN_67_5 * ax {
-                    (k - w, k + w)
-                } else if (gx > 0.0) == (gy > 0.0) {
-                    (k - w - 1, k + w + 1)
-                } else {
-                    (k - w + 1, k + w - 1)
-                };
-                if m >= magnitude[a] && m > magnitude[b] {
-                    edges[k] = if m >= high2 { 2 } else { 1 };
-                    if m >= high2 {
-                        stack.push(k as u32);
+                let u0 = c * WIDE + b * BLOCK;
+                let k0 = v * w + u0;
+                if u0 > 0 && u0 + BLOCK < w {
+                    // Inside the border: the whole block at once.
+                    suppress_block(image, magnitude, w, k0, (low2, high2), &mut marks);
+                    edges[k0..k0 + BLOCK].copy_from_slice(&marks);
+                    stack.extend((0..BLOCK).filter(|&j| marks[j] == 2).map(|j| (k0 + j) as u32));
+                    continue;
+                }
+                for (j, &m) in block.iter().enumerate() {
+                    let (k, u) = (k0 + j, u0 + j);
+                    if u == 0 || u == w - 1 || m < low2 {
+                        continue;
+                    }
+                    let (gx, gy) = sobel(&image[(v - 1) * w..], &image[v * w..], &image[(v + 1) * w..], u);
+                    let step = match direction(gx, gy) {
+                        Direction::Across => 1,
+                        Direction::Down => w,
+                        Direction::Falling => w + 1,
+                        Direction::Rising => w - 1,
+                    };
+                    if m >= magnitude[k - step] && m > magnitude[k + step] {
+                        edges[k] = if m >= high2 { 2 } else { 1 };
+                        if m >= high2 {
+                            stack.push(k as u32);
+                        }
                     }
                 }
             }
@@ -270,6 +279,81 @@ pub fn suppress_and_link(
     }
     for e in edges.iter_mut() {
         *e = u8::from(*e == 3);
+    }
+}
+
+/// Pixels per block of the suppression's scan, and per wide block (a
+/// multiple of `BLOCK`).
+const BLOCK: usize = 16;
+const WIDE: usize = 64;
+
+/// A gradient's direction, to the nearest of four, as the neighbours it
+/// points to: left and right, up and down, up-left and down-right, up-right
+/// and down-left.
+enum Direction {
+    Across,
+    Down,
+    Falling,
+    Rising,
+}
+
+/// The nearest of the four directions to the gradient `(gx, gy)`, by comparing
+/// `|gy|` with `tan(22.5 deg) |gx|` and `tan(67.5 deg) |gx|` instead of calling `atan2`.
+#[inline(always)]
+fn direction(gx: f32, gy: f32) -> Direction {
+    let (ax, ay) = (gx.abs(), gy.abs());
+    if ay <= TAN_22_5 * ax {
+        Direction::Across
+    } else if ay >= TAN_67_5 * ax {
+        Direction::Down
+    } else if (gx > 0.0) == (gy > 0.0) {
+        Direction::Falling
+    } else {
+        Direction::Rising
+    }
+}
+
+const TAN_22_5: f32 = 0.414_213_57;
+const TAN_67_5: f32 = 2.414_213_6;
+
+/// Non-maximum suppression of the [`BLOCK`] pixels from index `k0` of the
+/// w-wide `image` (none on its border), given their squared gradient
+/// `magnitude`: into `marks`, 2 for a strong edge (at least `high2`), 1 for a
+/// weak one (at least `low2`), else 0. The per-pixel test, in one straight
+/// loop that the compiler vectorises.
+#[inline(always)]
+fn suppress_block(
+    image: &[f32],
+    magnitude: &[f32],
+    w: usize,
+    k0: usize,
+    (low2, high2): (f32, f32),
+    marks: &mut [u8; BLOCK],
+) {
+    fn at(x: &[f32], k: usize) -> &[f32] {
+        &x[k..k + BLOCK]
+    }
+    let (up, down) = (k0 - w, k0 + w);
+    let [ul, uc, ur] = [at(image, up - 1), at(image, up), at(image, up + 1)];
+    let [ml, mr] = [at(image, k0 - 1), at(image, k0 + 1)];
+    let [dl, dc, dr] = [at(image, down - 1), at(image, down), at(image, down + 1)];
+    let m = at(magnitude, k0);
+    let [m_ul, m_u, m_ur] = [at(magnitude, up - 1), at(magnitude, up), at(magnitude, up + 1)];
+    let [m_l, m_r] = [at(magnitude, k0 - 1), at(magnitude, k0 + 1)];
+    let [m_dl, m_d, m_dr] = [at(magnitude, down - 1), at(magnitude, down), at(magnitude, down + 1)];
+    for j in 0..BLOCK {
+        // `sobel`'s sums, term for term.
+        let gx = (ur[j] + 2.0 * mr[j] + dr[j] - ul[j] - 2.0 * ml[j] - dl[j]) * 0.125;
+        let gy = (dl[j] + 2.0 * dc[j] + dr[j] - ul[j] - 2.0 * uc[j] - ur[j]) * 0.125;
+        // `direction`'s choice, as selects of values all loaded.
+        let (ax, ay) = (gx.abs(), gy.abs());
+        let (across, down, falling) = (ay <= TAN_22_5 * ax, ay >= TAN_67_5 * ax, (gx > 0.0) == (gy > 0.0));
+        let (diagonal_a, diagonal_b) = if falling { (m_ul[j], m_dr[j]) } else { (m_ur[j], m_dl[j]) };
+        let (straight_a, straight_b) = if down { (m_u[j], m_d[j]) } else { (diagonal_a, diagonal_b) };
+        let (a, b) = if across { (m_l[j], m_r[j]) } else { (straight_a, straight_b) };
+        let x = m[j];
+        let keep = x >= low2 && x >= a && x > b;
+        marks[j] = u8::from(keep) + u8::from(keep && x >= high2);
     }
 }
 
@@ -373,6 +457,43 @@ mod tests {
             assert_eq!(bits(&d), bits(&d0), "derivative, {w} x {h}");
             assert_eq!(bits(&m), bits(&m0), "magnitude, {w} x {h}");
             assert_eq!(holes, holes0, "holes, {w} x {h}");
+        }
+    }
+
+    #[test]
+    fn the_suppression_by_blocks_marks_what_the_per_pixel_test_marks() {
+        // Noise with NaN holes, at widths with and without a partial last block.
+        let mut state = 11u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32
+        };
+        for (w, h) in [(100, 37), (64, 20), (130, 9)] {
+            let image: Vec<f32> = (0..w * h).map(|_| if next() < 0.02 { f32::NAN } else { next() }).collect();
+            let m = magnitude_of(&image, w, h);
+            let (low, high) = (0.1, 0.2);
+            let mut expected = vec![0u8; w * h];
+            for v in 1..h - 1 {
+                for u in 1..w - 1 {
+                    let k = v * w + u;
+                    let (gx, gy) = sobel(&image[(v - 1) * w..], &image[v * w..], &image[(v + 1) * w..], u);
+                    let (a, b) = match direction(gx, gy) {
+                        Direction::Across => (k - 1, k + 1),
+                        Direction::Down => (k - w, k + w),
+                        Direction::Falling => (k - w - 1, k + w + 1),
+                        Direction::Rising => (k - w + 1, k + w - 1),
+                    };
+                    expected[k] = u8::from(m[k] >= low * low && m[k] >= m[a] && m[k] > m[b]);
+                }
+            }
+            // Every candidate strong: the hysteresis then keeps them all.
+            let (mut s, mut e, mut f) = (Vec::new(), Vec::new(), Vec::new());
+            suppress_and_link(&image, &m, (w, h), (low, low), &mut s, &mut e, &mut f);
+            assert_eq!(e, expected, "{w} x {h}");
+            assert!(e.contains(&1), "{w} x {h}: some edges");
+            // With a higher strong threshold, no more than those.
+            let weak_linked = run(&image, w, h, low, high);
+            assert!(weak_linked.iter().zip(&expected).all(|(&x, &y)| x <= y), "{w} x {h}");
         }
     }
 

@@ -10,24 +10,43 @@
 //! the Kinect measures disparity. Every threshold is in `DetectorConfig`.
 
 /// Defines the method `$name(&mut self, args)` of `$owner`, which runs the
-/// `#[inline(always)]` method `$body` compiled a second time for AVX2 when
-/// the CPU has it (the per-pixel loops twice as wide as the baseline
-/// x86-64's SSE2), and as built otherwise. Without FMA, which would round
-/// differently: both give the same bits.
+/// `#[inline(always)]` method `$body` compiled again for wider vectors when
+/// the CPU has them, and as built otherwise: AVX2 (the per-pixel loops twice
+/// as wide as the baseline x86-64's SSE2) and, with `avx512` first, AVX-512
+/// (four times). Without FMA, which would round differently: every build
+/// gives the same bits.
 macro_rules! with_avx2 {
+    (avx512 $owner:ty; $(#[$doc:meta])* $vis:vis fn $name:ident(&mut self $(, $arg:ident: $ty:ty)* $(,)?) => $body:ident) => {
+        with_avx2! { @build [true] $owner; $(#[$doc])* $vis fn $name(&mut self $(, $arg: $ty)*) => $body }
+    };
     ($owner:ty; $(#[$doc:meta])* $vis:vis fn $name:ident(&mut self $(, $arg:ident: $ty:ty)* $(,)?) => $body:ident) => {
+        with_avx2! { @build [false] $owner; $(#[$doc])* $vis fn $name(&mut self $(, $arg: $ty)*) => $body }
+    };
+    (@build [$wide:expr] $owner:ty; $(#[$doc:meta])* $vis:vis fn $name:ident(&mut self $(, $arg:ident: $ty:ty)*) => $body:ident) => {
         $(#[$doc])*
         #[allow(unsafe_code)]
         $vis fn $name(&mut self $(, $arg: $ty)*) {
             #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") {
-                #[target_feature(enable = "avx2")]
-                fn twin(this: &mut $owner $(, $arg: $ty)*) {
-                    this.$body($($arg),*)
+            {
+                use std::arch::is_x86_feature_detected as has;
+                if $wide && has!("avx512f") && has!("avx512bw") && has!("avx512vl") {
+                    #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx2")]
+                    fn avx512(this: &mut $owner $(, $arg: $ty)*) {
+                        this.$body($($arg),*)
+                    }
+                    // SAFETY: `avx512` requires AVX-512 F, BW and VL and AVX2, which this CPU has.
+                    unsafe { avx512(self $(, $arg)*) };
+                    return;
                 }
-                // SAFETY: `twin` requires AVX2 alone, which this CPU has (checked just above).
-                unsafe { twin(self $(, $arg)*) };
-                return;
+                if has!("avx2") {
+                    #[target_feature(enable = "avx2")]
+                    fn avx2(this: &mut $owner $(, $arg: $ty)*) {
+                        this.$body($($arg),*)
+                    }
+                    // SAFETY: `avx2` requires AVX2 alone, which this CPU has (checked just above).
+                    unsafe { avx2(self $(, $arg)*) };
+                    return;
+                }
             }
             self.$body($($arg),*)
         }
@@ -495,10 +514,10 @@ impl StairEdgeDetector {
         Ok(observed.ok())
     }
 
-    with_avx2! { StairEdgeDetector;
+    with_avx2! { avx512 StairEdgeDetector;
         /// Alg. 1 lines 2-3: Canny on the vertical derivative of smoothed inverse
         /// depth, then the boundary edges removed. Leaves the mask in `edges`
-        /// and its pixels in `found`. With AVX2 where the CPU has it.
+        /// and its pixels in `found`. With AVX-512 or AVX2 where the CPU has it.
         fn prepare(&mut self, depth: &DepthImage, w: usize, h: usize) => prepare_pixels
     }
 
