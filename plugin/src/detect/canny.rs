@@ -28,12 +28,13 @@ pub struct FilterScratch {
     row_valid: Vec<f32>,
 }
 
-/// What [`filter`] writes, each w x h.
+/// What [`filter`] writes, each w x h (`derivative` and `magnitude` best
+/// from [`aligned`]).
 pub struct Filtered<'a> {
     /// The vertical derivative of the smoothed inverse depth: Canny's input.
-    pub derivative: &'a mut Vec<f32>,
+    pub derivative: &'a mut [f32],
     /// Its squared Sobel magnitude / 64 (0 where undefined).
-    pub magnitude: &'a mut Vec<f32>,
+    pub magnitude: &'a mut [f32],
     /// 1 where the smoothed image has no value (a real hole), else 0.
     pub holes: &'a mut Vec<u8>,
 }
@@ -56,21 +57,20 @@ pub struct Filtered<'a> {
 #[inline(always)]
 pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, out: Filtered) {
     let Filtered { derivative, magnitude, holes } = out;
-    derivative.resize(w * h, f32::NAN);
-    magnitude.resize(w * h, 0.0);
     holes.resize(w * h, 1);
-    if w <= 2 * R || h <= 2 * R || depth.len() != w * h {
+    let sizes = [depth.len(), derivative.len(), magnitude.len()];
+    if w <= 2 * R || h <= 2 * R || sizes.iter().any(|&n| n != w * h) {
         derivative.fill(f32::NAN);
         magnitude.fill(0.0);
         holes.fill(1);
         return;
     }
     let FilterScratch { numerator, weight, smooth, row_value, row_valid } = scratch;
-    numerator.resize(5 * w, 0.0);
-    weight.resize(5 * w, 0.0);
-    smooth.resize(3 * w, f32::NAN);
-    row_value.resize(w, 0.0);
-    row_valid.resize(w, 0.0);
+    let numerator = aligned(numerator, 5 * w);
+    let weight = aligned(weight, 5 * w);
+    let smooth = aligned(smooth, 3 * w);
+    let row_value = aligned(row_value, w);
+    let row_valid = aligned(row_valid, w);
     let inverse = |z: f32| if is_valid(z) { 1.0 / z } else { f32::NAN };
     let row = |k: usize| k * w..(k + 1) * w;
     derivative[row(0)].fill(f32::NAN);
@@ -105,6 +105,30 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
     magnitude_row(&derivative[(h - 3) * w..], &mut magnitude[row(h - 2)]);
     magnitude[row(0)].fill(0.0);
     magnitude[row(h - 1)].fill(0.0);
+}
+
+/// `n` values of `buffer` from its first address on a 64-byte boundary (a
+/// cache line, and an AVX-512 vector), so that the rows of a w-wide ring
+/// are aligned when w is a multiple of 16 and vector loads do not straddle
+/// two lines. Their values are left as they were (any, the first time).
+pub fn aligned(buffer: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    buffer.resize(n + LANES, 0.0);
+    let offset = line_offset(buffer);
+    &mut buffer[offset..offset + n]
+}
+
+/// The slice [`aligned`] gave out of `buffer` (not resized since), read only.
+pub fn aligned_view(buffer: &[f32], n: usize) -> &[f32] {
+    let offset = line_offset(buffer);
+    buffer.get(offset..offset + n).unwrap_or(&[])
+}
+
+/// Floats per 64-byte line.
+const LANES: usize = 16;
+
+/// Where in `buffer` the first 64-byte boundary is, in floats.
+fn line_offset(buffer: &[f32]) -> usize {
+    buffer.as_ptr().align_offset(64).min(LANES)
 }
 
 /// The horizontal pass of the normalised convolution over one source row:
@@ -450,7 +474,7 @@ mod tests {
                     }
                 })
                 .collect();
-            let (mut d, mut m, mut holes) = (Vec::new(), Vec::new(), Vec::new());
+            let (mut d, mut m, mut holes) = (vec![0.0; w * h], vec![0.0; w * h], Vec::new());
             filter(&depth, w, h, &mut scratch, Filtered { derivative: &mut d, magnitude: &mut m, holes: &mut holes });
             let (d0, m0, holes0) = four_passes(&depth, w, h);
             let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();

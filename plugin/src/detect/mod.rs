@@ -214,7 +214,7 @@ impl EdgeObservation {
 /// Intermediate images of the last frame, for pictures like the paper's Fig. 2.
 #[derive(Debug, Default)]
 pub struct Stages {
-    /// The image Canny saw.
+    /// The image Canny saw (kept only with `keep_stages`, as the edge images are).
     pub canny_input: Vec<f32>,
     /// Canny edges.
     pub edges: Vec<u8>,
@@ -260,6 +260,9 @@ pub struct StairEdgeDetector {
     config: DetectorConfig,
     filter: canny::FilterScratch,
     holes: Vec<u8>,
+    /// Canny's input and its squared gradient magnitude, each w x h from a
+    /// 64-byte boundary ([`canny::aligned`]).
+    derivative: Vec<f32>,
     magnitude: Vec<f32>,
     stack: Vec<u32>,
     edges: Vec<u8>,
@@ -357,6 +360,7 @@ impl StairEdgeDetector {
             config,
             filter: canny::FilterScratch::default(),
             holes: Vec::new(),
+            derivative: Vec::new(),
             magnitude: Vec::new(),
             stack: Vec::new(),
             edges: Vec::new(),
@@ -423,7 +427,8 @@ impl StairEdgeDetector {
         };
         let directed = self.config.hough_window_deg < 90;
         if directed {
-            canny::normal_angles(&self.stages.canny_input, w, &self.found, &mut self.normals);
+            let derivative = canny::aligned_view(&self.derivative, w * h);
+            canny::normal_angles(derivative, w, &self.found, &mut self.normals);
         }
         let normals = directed.then_some((&self.normals[..], self.config.hough_window_deg));
         self.hough.segments(&mut self.edges, &self.found, normals, (w, h), &params, &mut self.stages.candidates);
@@ -524,13 +529,16 @@ impl StairEdgeDetector {
     /// [`Self::prepare`]'s body, inlined into both of its builds with the filters it calls.
     #[inline(always)]
     fn prepare_pixels(&mut self, depth: &DepthImage, w: usize, h: usize) {
-        let input = &mut self.stages.canny_input;
-        let out = canny::Filtered { derivative: input, magnitude: &mut self.magnitude, holes: &mut self.holes };
+        let derivative = canny::aligned(&mut self.derivative, w * h);
+        let magnitude = canny::aligned(&mut self.magnitude, w * h);
+        let out = canny::Filtered { derivative: &mut *derivative, magnitude: &mut *magnitude, holes: &mut self.holes };
         canny::filter(depth.data(), w, h, &mut self.filter, out);
         let (low, high) = (self.config.canny_low, self.config.canny_high);
         let (edges, found) = (&mut self.edges, &mut self.found);
-        canny::suppress_and_link(input, &self.magnitude, (w, h), (low, high), &mut self.stack, edges, found);
+        canny::suppress_and_link(derivative, magnitude, (w, h), (low, high), &mut self.stack, edges, found);
+        self.stages.canny_input.clear();
         if self.keep_stages {
+            self.stages.canny_input.extend_from_slice(derivative);
             self.stages.edges.clone_from(&self.edges);
         }
         remove_boundary(&mut self.edges, &mut self.found, &self.holes, w, h, self.config.boundary_px);
