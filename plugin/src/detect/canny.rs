@@ -25,7 +25,6 @@ pub struct FilterScratch {
     weight: Vec<f32>,
     smooth: Vec<f32>,
     row_value: Vec<f32>,
-    row_valid: Vec<f32>,
 }
 
 /// What [`filter`] writes, each w x h (`derivative` and `magnitude` best
@@ -65,12 +64,11 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
         holes.fill(1);
         return;
     }
-    let FilterScratch { numerator, weight, smooth, row_value, row_valid } = scratch;
+    let FilterScratch { numerator, weight, smooth, row_value } = scratch;
     let numerator = aligned(numerator, 5 * w);
     let weight = aligned(weight, 5 * w);
     let smooth = aligned(smooth, 3 * w);
     let row_value = aligned(row_value, w);
-    let row_valid = aligned(row_valid, w);
     let inverse = |z: f32| if is_valid(z) { 1.0 / z } else { f32::NAN };
     let row = |k: usize| k * w..(k + 1) * w;
     derivative[row(0)].fill(f32::NAN);
@@ -84,7 +82,7 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
             for r in first..=s + R {
                 let ring = row(r % 5);
                 let (num, den) = (&mut numerator[ring.clone()], &mut weight[ring]);
-                horizontal_row(&depth[row(r)], inverse, (num, den), (row_value, row_valid));
+                horizontal_row(&depth[row(r)], inverse, (num, den), row_value);
             }
             let nums: [&[f32]; 5] = std::array::from_fn(|t| &numerator[row((s + t - R) % 5)]);
             let dens: [&[f32]; 5] = std::array::from_fn(|t| &weight[row((s + t - R) % 5)]);
@@ -132,36 +130,32 @@ fn line_offset(buffer: &[f32]) -> usize {
 }
 
 /// The horizontal pass of the normalised convolution over one source row:
-/// `map`ped values (NaN = invalid) convolved into `num`, their validity into
-/// `den`; the R columns at each end get 0.
+/// `map`ped values (NaN = invalid, every valid one positive, as inverse
+/// depth is) convolved into `num`, their validity into `den`; the R columns
+/// at each end get 0.
 #[inline(always)]
-fn horizontal_row(
-    src: &[f32],
-    map: impl Fn(f32) -> f32,
-    (num, den): (&mut [f32], &mut [f32]),
-    (row_value, row_valid): (&mut [f32], &mut [f32]),
-) {
+fn horizontal_row(src: &[f32], map: impl Fn(f32) -> f32, (num, den): (&mut [f32], &mut [f32]), row_value: &mut [f32]) {
     let w = src.len();
     let n = w - 2 * R;
     num[..R].fill(0.0);
     num[w - R..].fill(0.0);
     den[..R].fill(0.0);
     den[w - R..].fill(0.0);
-    // Value-or-zero and valid-or-not first (one select per pixel), then two plain convolutions.
-    for ((x, a), b) in src.iter().zip(row_value.iter_mut()).zip(row_valid.iter_mut()) {
+    // Value-or-zero first (one select per pixel), then the two convolutions from those
+    // values alone: as a valid value is positive, it is valid exactly where it is above 0,
+    // so the weights need no second row to load.
+    for (x, a) in src.iter().zip(row_value.iter_mut()) {
         let x = map(*x);
-        let ok = !x.is_nan();
-        *a = if ok { x } else { 0.0 };
-        *b = if ok { 1.0 } else { 0.0 };
+        *a = if x.is_nan() { 0.0 } else { x };
     }
-    let (rv, rm) = (&row_value[..w], &row_valid[..w]);
+    let rv = &row_value[..w];
     let vt: [&[f32]; 5] = std::array::from_fn(|t| &rv[t..t + n]);
-    let mt: [&[f32]; 5] = std::array::from_fn(|t| &rm[t..t + n]);
     for (i, (a, b)) in num[R..w - R].iter_mut().zip(&mut den[R..w - R]).enumerate() {
         let (mut acc, mut wsum) = (0.0, 0.0);
         for t in 0..5 {
-            acc += SMOOTH5[t] * vt[t][i];
-            wsum += SMOOTH5[t] * mt[t][i];
+            let x = vt[t][i];
+            acc += SMOOTH5[t] * x;
+            wsum += if x > 0.0 { SMOOTH5[t] } else { 0.0 };
         }
         *a = acc;
         *b = wsum;
@@ -372,12 +366,26 @@ fn suppress_block(
         // `direction`'s choice, as selects of values all loaded.
         let (ax, ay) = (gx.abs(), gy.abs());
         let (across, down, falling) = (ay <= TAN_22_5 * ax, ay >= TAN_67_5 * ax, (gx > 0.0) == (gy > 0.0));
-        let (diagonal_a, diagonal_b) = if falling { (m_ul[j], m_dr[j]) } else { (m_ur[j], m_dl[j]) };
-        let (straight_a, straight_b) = if down { (m_u[j], m_d[j]) } else { (diagonal_a, diagonal_b) };
-        let (a, b) = if across { (m_l[j], m_r[j]) } else { (straight_a, straight_b) };
+        // The neighbours' values loaded first and then chosen among: choosing
+        // their addresses instead would make the compiler gather.
+        let [ul, dr, ur, dl] = [m_ul[j], m_dr[j], m_ur[j], m_dl[j]];
+        let [u, d, l, r] = [m_u[j], m_d[j], m_l[j], m_r[j]];
+        let (diagonal_a, diagonal_b) = (pick(falling, ul, ur), pick(falling, dr, dl));
+        let (straight_a, straight_b) = (pick(down, u, diagonal_a), pick(down, d, diagonal_b));
+        let (a, b) = (pick(across, l, straight_a), pick(across, r, straight_b));
         let x = m[j];
         let keep = x >= low2 && x >= a && x > b;
         marks[j] = u8::from(keep) + u8::from(keep && x >= high2);
+    }
+}
+
+/// `yes` if `condition`, else `no`: a select of two values.
+#[inline(always)]
+fn pick(condition: bool, yes: f32, no: f32) -> f32 {
+    if condition {
+        yes
+    } else {
+        no
     }
 }
 
@@ -425,10 +433,10 @@ mod tests {
     /// The normalised convolution of a whole image (NaN = invalid), by whole-image passes.
     fn smooth_with_holes(input: &[f32], w: usize, h: usize) -> Vec<f32> {
         let (mut num, mut den) = (vec![0.0; w * h], vec![0.0; w * h]);
-        let (mut rv, mut rm) = (vec![0.0; w], vec![0.0; w]);
+        let mut rv = vec![0.0; w];
         for v in 0..h {
             let row = v * w..(v + 1) * w;
-            horizontal_row(&input[row.clone()], |x| x, (&mut num[row.clone()], &mut den[row]), (&mut rv, &mut rm));
+            horizontal_row(&input[row.clone()], |x| x, (&mut num[row.clone()], &mut den[row]), &mut rv);
         }
         let mut out = vec![f32::NAN; w * h];
         for v in R..h - R {
@@ -559,7 +567,8 @@ mod tests {
     #[test]
     fn smoothing_fills_isolated_holes_and_keeps_large_ones() {
         let (w, h) = (30, 30);
-        let mut image: Vec<f32> = (0..w * h).map(|k| (k % w) as f32 * 0.1).collect();
+        // Positive, as inverse depth is.
+        let mut image: Vec<f32> = (0..w * h).map(|k| 1.0 + (k % w) as f32 * 0.1).collect();
         image[10 * w + 10] = f32::NAN;
         for v in 20..28 {
             for u in 20..28 {
@@ -569,8 +578,8 @@ mod tests {
         let out = smooth_with_holes(&image, w, h);
         // A linear ramp is kept exactly away from holes; the single hole is filled within the ramp's slope.
         for u in 3..15 {
-            assert!((out[5 * w + u] - u as f32 * 0.1).abs() < 1e-5, "at {u}: {}", out[5 * w + u]);
-            assert!((out[10 * w + u] - u as f32 * 0.1).abs() < 0.06, "at {u}: {}", out[10 * w + u]);
+            assert!((out[5 * w + u] - 1.0 - u as f32 * 0.1).abs() < 1e-5, "at {u}: {}", out[5 * w + u]);
+            assert!((out[10 * w + u] - 1.0 - u as f32 * 0.1).abs() < 0.06, "at {u}: {}", out[10 * w + u]);
         }
         assert!(out[24 * w + 24].is_nan(), "the middle of a large hole stays a hole");
         assert!(out[w + 10].is_nan(), "the border is NaN");
