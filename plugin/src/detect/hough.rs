@@ -141,6 +141,9 @@ impl Hough {
         self.points.clear();
         self.points.extend_from_slice(pixels);
         shuffle(&mut self.points);
+        // Counts saturate at 255, so a threshold above it is never reached: clamped, it
+        // still is not (the test below is on the unclamped one).
+        let threshold = params.threshold.clamp(1, 255) as u8;
         for i in 0..self.points.len() {
             let k = self.points[i] as usize;
             if edges[k] == 0 {
@@ -148,7 +151,7 @@ impl Hough {
             }
             edges[k] = VOTED;
             let (u, v) = ((k % w) as f32, (k / w) as f32);
-            let (best, best_votes) = self.vote(u, v, self.normal_of(k), true);
+            let (best, best_votes) = self.vote(u, v, self.normal_of(k), true, threshold);
             if u32::from(best_votes) < params.threshold {
                 continue;
             }
@@ -167,10 +170,11 @@ impl Hough {
     }
 
     /// Adds (or withdraws) the votes of pixel `(u, v)`: at every angle, or
-    /// within `window` of its edge normal. Returns the most voted angle and
-    /// its votes (after adding; `(0, 0)` after withdrawing).
+    /// within `window` of its edge normal. Returns the most votes among its
+    /// bins after adding and, when they reach `threshold`, the first angle
+    /// that holds them (else 0); `(0, 0)` after withdrawing.
     #[inline(always)]
-    fn vote(&mut self, u: f32, v: f32, normal: Option<usize>, add: bool) -> (usize, u8) {
+    fn vote(&mut self, u: f32, v: f32, normal: Option<usize>, add: bool, threshold: u8) -> (usize, u8) {
         let (first, count) = match normal {
             Some(n) => (n + THETAS - self.window, 2 * self.window + 1),
             None => (0, THETAS),
@@ -200,14 +204,21 @@ impl Hough {
             }
             return (0, 0);
         }
-        let (mut best, mut best_votes) = (0, 0u8);
-        for (j, &b) in bins[..count].iter().enumerate() {
+        // Each bin's new count into `votes` in order, so that the increments carry no
+        // dependency from one bin to the next and the maximum is a vectorised reduction.
+        let mut votes = [0u8; THETAS];
+        for (&b, count) in bins[..count].iter().zip(&mut votes[..count]) {
             let bin = &mut accumulator[b as usize];
             *bin = bin.saturating_add(1);
-            best = if *bin > best_votes { j } else { best };
-            best_votes = best_votes.max(*bin);
+            *count = *bin;
         }
-        ((first + best) % THETAS, best_votes)
+        let most = votes[..count].iter().fold(0, |a, &v| a.max(v));
+        // Which angle holds the most only matters when it is followed: the first that does.
+        if most < threshold {
+            return (0, most);
+        }
+        let best = votes[..count].iter().position(|&v| v == most).unwrap_or(0);
+        ((first + best) % THETAS, most)
     }
 
     /// Follows the line through `start` with direction `dir` both ways
@@ -251,7 +262,7 @@ impl Hough {
             edges[idx] = 0;
             // Only pixels that voted hold votes to withdraw.
             if long && voted {
-                self.vote(x, y, self.normal_of(idx), false);
+                self.vote(x, y, self.normal_of(idx), false, u8::MAX);
             }
         }
         self.found = found;
