@@ -67,6 +67,9 @@ pub struct Hough {
     /// Where each angle's row of the accumulator starts.
     base: Vec<u32>,
     normals: Vec<u8>,
+    /// One vote's accumulator indices and new counts, one per angle.
+    bins: Vec<u32>,
+    votes: Vec<u8>,
     window: usize,
     offset: f32,
     points: Vec<u32>,
@@ -138,6 +141,8 @@ impl Hough {
         }
         self.accumulator.clear();
         self.accumulator.resize(THETAS * self.rhos, 0);
+        self.bins.resize(THETAS, 0);
+        self.votes.resize(THETAS, 0);
         self.points.clear();
         self.points.extend_from_slice(pixels);
         shuffle(&mut self.points);
@@ -180,8 +185,10 @@ impl Hough {
             None => (0, THETAS),
         };
         // The bins first, in a loop with no stores to the accumulator (it vectorises), then
-        // the counts, one byte each, with the maximum kept without a branch.
-        let mut bins = [0u32; THETAS];
+        // the counts, one byte each. Both rows are kept in `self` (not zeroed on the stack
+        // for every vote), each entry written before it is read.
+        let Self { bins, votes, accumulator, .. } = self;
+        let (bins, votes) = (&mut bins[..THETAS], &mut votes[..THETAS]);
         // rho + offset + 0.5 in fixed point, floored by the shift (it is never negative).
         let (u, v) = (u as i32, v as i32);
         let shift = self.offset as i32 * ONE + ONE / 2;
@@ -196,7 +203,6 @@ impl Hough {
                 *b = base[t] + ((u * cos[t] + v * sin[t] + shift) >> SHIFT) as u32;
             }
         }
-        let accumulator = &mut self.accumulator;
         if !add {
             for &b in &bins[..count] {
                 let bin = &mut accumulator[b as usize];
@@ -206,7 +212,6 @@ impl Hough {
         }
         // Each bin's new count into `votes` in order, so that the increments carry no
         // dependency from one bin to the next and the maximum is a vectorised reduction.
-        let mut votes = [0u8; THETAS];
         for (&b, count) in bins[..count].iter().zip(&mut votes[..count]) {
             let bin = &mut accumulator[b as usize];
             *bin = bin.saturating_add(1);
