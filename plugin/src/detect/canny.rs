@@ -413,6 +413,15 @@ fn sobel(up: &[f32], mid: &[f32], down: &[f32], u: usize) -> (f32, f32) {
 mod tests {
     use super::*;
 
+    /// A seeded generator of uniform values in `[0, 1)` (a linear congruential one).
+    fn uniform(seed: u32) -> impl FnMut() -> f32 {
+        let mut state = seed;
+        move || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32
+        }
+    }
+
     /// The squared Sobel magnitude of a whole image, 0 on its border.
     fn magnitude_of(image: &[f32], w: usize, h: usize) -> Vec<f32> {
         let mut m = vec![0.0; w * h];
@@ -463,11 +472,7 @@ mod tests {
     #[test]
     fn the_one_pass_filter_gives_the_bits_of_the_four_passes() {
         // A noisy ramp with dropouts, a hole and invalid readings, at a few sizes.
-        let mut state = 7u32;
-        let mut next = || {
-            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (state >> 8) as f32 / (1u32 << 24) as f32
-        };
+        let mut next = uniform(7);
         let mut scratch = FilterScratch::default();
         for (w, h) in [(5, 5), (6, 9), (64, 48), (17, 31)] {
             let depth: Vec<f32> = (0..w * h)
@@ -495,11 +500,7 @@ mod tests {
     #[test]
     fn the_suppression_by_blocks_marks_what_the_per_pixel_test_marks() {
         // Noise with NaN holes, at widths with and without a partial last block.
-        let mut state = 11u32;
-        let mut next = || {
-            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (state >> 8) as f32 / (1u32 << 24) as f32
-        };
+        let mut next = uniform(11);
         for (w, h) in [(100, 37), (64, 20), (130, 9)] {
             let image: Vec<f32> = (0..w * h).map(|_| if next() < 0.02 { f32::NAN } else { next() }).collect();
             let m = magnitude_of(&image, w, h);

@@ -79,7 +79,7 @@ pub struct Hough {
 }
 
 impl Hough {
-    with_avx2! { Hough;
+    with_simd! { Hough;
         /// Finds segments in `edges` (w x h, 1 = edge), which it consumes;
         /// `pixels` lists the indices of its edge pixels. With `normals` (each
         /// pixel's edge normal angle in whole degrees, `0..180`, and a window in
@@ -146,9 +146,6 @@ impl Hough {
         self.points.clear();
         self.points.extend_from_slice(pixels);
         shuffle(&mut self.points);
-        // Counts saturate at 255, so a threshold above it is never reached: clamped, it
-        // still is not (the test below is on the unclamped one).
-        let threshold = params.threshold.clamp(1, 255) as u8;
         for i in 0..self.points.len() {
             let k = self.points[i] as usize;
             if edges[k] == 0 {
@@ -156,10 +153,7 @@ impl Hough {
             }
             edges[k] = VOTED;
             let (u, v) = ((k % w) as f32, (k / w) as f32);
-            let (best, best_votes) = self.vote(u, v, self.normal_of(k), true, threshold);
-            if u32::from(best_votes) < params.threshold {
-                continue;
-            }
+            let Some(best) = self.vote(u, v, self.normal_of(k), params.threshold) else { continue };
             let (c, s) = (self.cos[best], self.sin[best]);
             if let Some(seg) = self.follow(edges, w, h, (u, v), (-s, c), params) {
                 out.push(seg);
@@ -174,21 +168,18 @@ impl Hough {
         (self.window < THETAS / 2).then(|| bin(self.normals[k]))
     }
 
-    /// Adds (or withdraws) the votes of pixel `(u, v)`: at every angle, or
-    /// within `window` of its edge normal. Returns the most votes among its
-    /// bins after adding and, when they reach `threshold`, the first angle
-    /// that holds them (else 0); `(0, 0)` after withdrawing.
+    /// Writes into `self.bins` the accumulator index of each angle pixel `(u, v)`
+    /// votes at: every angle, or those within `window` of its edge normal.
+    /// Returns the first angle and how many there are. A loop with no stores to
+    /// the accumulator, so that it vectorises; the row is kept in `self` (not
+    /// zeroed on the stack for every vote), each entry written before it is read.
     #[inline(always)]
-    fn vote(&mut self, u: f32, v: f32, normal: Option<usize>, add: bool, threshold: u8) -> (usize, u8) {
+    fn bins(&mut self, u: f32, v: f32, normal: Option<usize>) -> (usize, usize) {
         let (first, count) = match normal {
             Some(n) => (n + THETAS - self.window, 2 * self.window + 1),
             None => (0, THETAS),
         };
-        // The bins first, in a loop with no stores to the accumulator (it vectorises), then
-        // the counts, one byte each. Both rows are kept in `self` (not zeroed on the stack
-        // for every vote), each entry written before it is read.
-        let Self { bins, votes, accumulator, .. } = self;
-        let (bins, votes) = (&mut bins[..THETAS], &mut votes[..THETAS]);
+        let bins = &mut self.bins[..THETAS];
         // rho + offset + 0.5 in fixed point, floored by the shift (it is never negative).
         let (u, v) = (u as i32, v as i32);
         let shift = self.offset as i32 * ONE + ONE / 2;
@@ -203,13 +194,15 @@ impl Hough {
                 *b = base[t] + ((u * cos[t] + v * sin[t] + shift) >> SHIFT) as u32;
             }
         }
-        if !add {
-            for &b in &bins[..count] {
-                let bin = &mut accumulator[b as usize];
-                *bin = bin.saturating_sub(1);
-            }
-            return (0, 0);
-        }
+        (first, count)
+    }
+
+    /// Adds the votes of pixel `(u, v)` (see [`Self::bins`]). Returns the first
+    /// angle holding the most votes among its bins when they reach `threshold`.
+    #[inline(always)]
+    fn vote(&mut self, u: f32, v: f32, normal: Option<usize>, threshold: u32) -> Option<usize> {
+        let (first, count) = self.bins(u, v, normal);
+        let Self { bins, votes, accumulator, .. } = self;
         // Each bin's new count into `votes` in order, so that the increments carry no
         // dependency from one bin to the next and the maximum is a vectorised reduction.
         for (&b, count) in bins[..count].iter().zip(&mut votes[..count]) {
@@ -218,12 +211,22 @@ impl Hough {
             *count = *bin;
         }
         let most = votes[..count].iter().fold(0, |a, &v| a.max(v));
-        // Which angle holds the most only matters when it is followed: the first that does.
-        if most < threshold {
-            return (0, most);
+        // Which angle holds the most only matters when it is followed.
+        if u32::from(most) < threshold {
+            return None;
         }
         let best = votes[..count].iter().position(|&v| v == most).unwrap_or(0);
-        ((first + best) % THETAS, most)
+        Some((first + best) % THETAS)
+    }
+
+    /// Withdraws the votes of pixel `(u, v)` (see [`Self::bins`]).
+    #[inline(always)]
+    fn withdraw(&mut self, u: f32, v: f32, normal: Option<usize>) {
+        let (_, count) = self.bins(u, v, normal);
+        for &b in &self.bins[..count] {
+            let bin = &mut self.accumulator[b as usize];
+            *bin = bin.saturating_sub(1);
+        }
     }
 
     /// Follows the line through `start` with direction `dir` both ways
@@ -267,7 +270,7 @@ impl Hough {
             edges[idx] = 0;
             // Only pixels that voted hold votes to withdraw.
             if long && voted {
-                self.vote(x, y, self.normal_of(idx), false, u8::MAX);
+                self.withdraw(x, y, self.normal_of(idx));
             }
         }
         self.found = found;

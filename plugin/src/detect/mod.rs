@@ -15,12 +15,12 @@
 /// as wide as the baseline x86-64's SSE2) and, with `avx512` first, AVX-512
 /// (four times). Without FMA, which would round differently: every build
 /// gives the same bits.
-macro_rules! with_avx2 {
+macro_rules! with_simd {
     (avx512 $owner:ty; $(#[$doc:meta])* $vis:vis fn $name:ident(&mut self $(, $arg:ident: $ty:ty)* $(,)?) => $body:ident) => {
-        with_avx2! { @build [true] $owner; $(#[$doc])* $vis fn $name(&mut self $(, $arg: $ty)*) => $body }
+        with_simd! { @build [true] $owner; $(#[$doc])* $vis fn $name(&mut self $(, $arg: $ty)*) => $body }
     };
     ($owner:ty; $(#[$doc:meta])* $vis:vis fn $name:ident(&mut self $(, $arg:ident: $ty:ty)* $(,)?) => $body:ident) => {
-        with_avx2! { @build [false] $owner; $(#[$doc])* $vis fn $name(&mut self $(, $arg: $ty)*) => $body }
+        with_simd! { @build [false] $owner; $(#[$doc])* $vis fn $name(&mut self $(, $arg: $ty)*) => $body }
     };
     (@build [$wide:expr] $owner:ty; $(#[$doc:meta])* $vis:vis fn $name:ident(&mut self $(, $arg:ident: $ty:ty)*) => $body:ident) => {
         $(#[$doc])*
@@ -519,7 +519,7 @@ impl StairEdgeDetector {
         Ok(observed.ok())
     }
 
-    with_avx2! { avx512 StairEdgeDetector;
+    with_simd! { avx512 StairEdgeDetector;
         /// Alg. 1 lines 2-3: Canny on the vertical derivative of smoothed inverse
         /// depth, then the boundary edges removed. Leaves the mask in `edges`
         /// and its pixels in `found`. With AVX-512 or AVX2 where the CPU has it.
