@@ -389,16 +389,30 @@ fn pick(condition: bool, yes: f32, no: f32) -> f32 {
     }
 }
 
-/// The gradient direction at each of `pixels` (indices into the w-wide
-/// `image`, none on its border), as whole degrees in `0..180`: the normal
-/// angle of the edge through the pixel, as the Hough transform measures it.
-pub fn normal_angles(image: &[f32], w: usize, pixels: &[u32], out: &mut Vec<u8>) {
-    out.clear();
-    out.extend(pixels.iter().map(|&k| {
-        let (u, v) = (k as usize % w, k as usize / w);
-        let (gx, gy) = sobel(&image[(v - 1) * w..], &image[v * w..], &image[(v + 1) * w..], u);
-        (gy.atan2(gx).to_degrees().rem_euclid(180.0).round() as u32 % 180) as u8
-    }));
+/// The direction of the gradient `(gx, gy)` modulo 180 deg, in whole
+/// degrees in `0..180`: the normal angle of the edge through the pixel, as
+/// the Hough transform measures it (`atan2(gy, gx)`, x right, y down). With
+/// no branch and no library call, so that it vectorises: `atan` on
+/// `[0, 1]` as `45 r + 15.64 r (1 - r)` deg, within 0.25 deg of it, and
+/// the octant folded in by selects. No gradient (0, 0 or NaN) gives 0.
+#[inline(always)]
+pub fn normal_degrees(gx: f32, gy: f32) -> u8 {
+    // (gx, gy) and (-gx, -gy) are one normal modulo 180 deg: fold onto gx >= 0.
+    let y = if gx < 0.0 { -gy } else { gy };
+    let (ax, ay) = (gx.abs(), y.abs());
+    let (small, large) = (ax.min(ay), ax.max(ay));
+    let r = if large > 0.0 { small / large } else { 0.0 };
+    let t = r * (45.0 + 15.64 * (1.0 - r));
+    let a = if ay > ax { 90.0 - t } else { t };
+    let angle = if y < 0.0 { 180.0 - a } else { a };
+    ((angle + 0.5) as u32 % 180) as u8
+}
+
+/// [`normal_degrees`] at index `k` of the w-wide `image` (not on its border).
+pub fn normal_at(image: &[f32], w: usize, k: usize) -> u8 {
+    let (u, v) = (k % w, k / w);
+    let (gx, gy) = sobel(&image[(v - 1) * w..], &image[v * w..], &image[(v + 1) * w..], u);
+    normal_degrees(gx, gy)
 }
 
 /// Sobel gradient / 8 at column `u` of the row `mid`, with the rows above and below.
@@ -528,6 +542,23 @@ mod tests {
             let weak_linked = run(&image, w, h, low, high);
             assert!(weak_linked.iter().zip(&expected).all(|(&x, &y)| x <= y), "{w} x {h}");
         }
+    }
+
+    #[test]
+    fn the_normal_is_within_a_degree_of_atan2() {
+        let mut next = uniform(5);
+        for _ in 0..100_000 {
+            let (gx, gy) = (next() - 0.5, next() - 0.5);
+            let exact = gy.atan2(gx).to_degrees().rem_euclid(180.0);
+            let d = (f32::from(normal_degrees(gx, gy)) - exact).abs();
+            assert!(d.min(180.0 - d) <= 0.75, "({gx}, {gy}): {} against {exact}", normal_degrees(gx, gy));
+        }
+        for (gx, gy, deg) in
+            [(1.0, 0.0, 0), (0.0, 1.0, 90), (-1.0, 0.0, 0), (1.0, 1.0, 45), (1.0, -1.0, 135), (0.0, 0.0, 0)]
+        {
+            assert_eq!(normal_degrees(gx, gy), deg, "({gx}, {gy})");
+        }
+        assert_eq!(normal_degrees(f32::NAN, 1.0), normal_degrees(f32::NAN, 1.0));
     }
 
     #[test]

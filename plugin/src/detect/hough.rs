@@ -51,7 +51,9 @@ const ONE: i32 = 1 << 14;
 const SHIFT: u32 = 14;
 /// The widest and tallest image the transform takes \[px\]; a larger one gives no segments.
 pub const MAX_SIDE: usize = 40_000;
-/// Mask value of an edge pixel whose votes are in the accumulator.
+/// Mask value of an edge pixel whose votes are in the accumulator, plus the
+/// angle its votes are centred on with gradient-directed voting (so that
+/// its withdrawal finds the same bins without the normal computed again).
 const VOTED: u8 = 2;
 
 /// Reusable accumulator and tables.
@@ -61,12 +63,13 @@ pub struct Hough {
     accumulator: Vec<u8>,
     cos: Vec<f32>,
     sin: Vec<f32>,
-    /// `cos` and `sin` in fixed point, [`ONE`] = 1, for the votes' integer arithmetic.
+    /// `cos` and `sin` in fixed point, [`ONE`] = 1, for the votes' integer
+    /// arithmetic, over two turns of 180 deg so that a window of angles
+    /// across 0 is one run.
     cos_fixed: Vec<i32>,
     sin_fixed: Vec<i32>,
-    /// Where each angle's row of the accumulator starts.
+    /// Where each angle's row of the accumulator starts, over two turns too.
     base: Vec<u32>,
-    normals: Vec<u8>,
     /// One vote's accumulator indices and new counts, one per angle.
     bins: Vec<u32>,
     votes: Vec<u8>,
@@ -81,10 +84,10 @@ pub struct Hough {
 impl Hough {
     with_simd! { Hough;
         /// Finds segments in `edges` (w x h, 1 = edge), which it consumes;
-        /// `pixels` lists the indices of its edge pixels. With `normals` (each
-        /// pixel's edge normal angle in whole degrees, `0..180`, and a window in
-        /// degrees below 90), a pixel votes only for the angles within the window
-        /// of its own normal (O'Gorman and Clowes' gradient-directed voting),
+        /// `pixels` lists the indices of its edge pixels. With `normals` (an edge
+        /// pixel's normal angle in whole degrees, `0..180`, from its index, asked
+        /// once for each pixel that votes; and a window in degrees below 90), a
+        /// pixel votes only for the angles within the window of its own normal (O'Gorman and Clowes' gradient-directed voting),
         /// which cuts the votes by `180 / (2 window + 1)` and the spurious peaks
         /// with them; without, it votes at every angle. An image wider or taller
         /// than [`MAX_SIDE`] gives none.
@@ -93,7 +96,7 @@ impl Hough {
             &mut self,
             edges: &mut [u8],
             pixels: &[u32],
-            normals: Option<(&[u8], u32)>,
+            normals: Option<(&dyn Fn(usize) -> u8, u32)>,
             size: (usize, usize),
             params: &HoughParams,
             out: &mut Vec<Segment>,
@@ -106,7 +109,7 @@ impl Hough {
         &mut self,
         edges: &mut [u8],
         pixels: &[u32],
-        normals: Option<(&[u8], u32)>,
+        normals: Option<(&dyn Fn(usize) -> u8, u32)>,
         (w, h): (usize, usize),
         params: &HoughParams,
         out: &mut Vec<Segment>,
@@ -120,25 +123,22 @@ impl Hough {
             self.cos = (0..THETAS).map(|t| angle(t).cos()).collect();
             self.sin = (0..THETAS).map(|t| angle(t).sin()).collect();
             let fixed = |x: &f32| (x * ONE as f32).round() as i32;
-            self.cos_fixed = self.cos.iter().map(fixed).collect();
-            self.sin_fixed = self.sin.iter().map(fixed).collect();
+            self.cos_fixed = self.cos.iter().chain(&self.cos).map(fixed).collect();
+            self.sin_fixed = self.sin.iter().chain(&self.sin).map(fixed).collect();
         }
         // rho = u cos + v sin lies in (-w, diagonal) for theta in [0, 180).
         let offset = w as f32;
         let rhos = w + (w as f32).hypot(h as f32).ceil() as usize + 2;
-        if rhos != self.rhos || self.base.len() != THETAS {
+        if rhos != self.rhos || self.base.len() != 2 * THETAS {
             self.rhos = rhos;
-            self.base = (0..THETAS).map(|t| (t * rhos) as u32).collect();
+            self.base = (0..2 * THETAS).map(|t| (t % THETAS * rhos) as u32).collect();
         }
         self.offset = offset;
         self.window = THETAS / 2;
-        if let Some((normals, window_deg)) = normals.filter(|n| n.0.len() == pixels.len() && n.1 < 90) {
+        let normal_of = normals.filter(|n| n.1 < 90).map(|(normal_of, window_deg)| {
             self.window = (window_deg as usize).div_ceil(THETA_STEP_DEG);
-            self.normals.resize(w * h, 0);
-            for (&k, &n) in pixels.iter().zip(normals) {
-                self.normals[k as usize] = n;
-            }
-        }
+            normal_of
+        });
         self.accumulator.clear();
         self.accumulator.resize(THETAS * self.rhos, 0);
         self.bins.resize(THETAS, 0);
@@ -151,21 +151,16 @@ impl Hough {
             if edges[k] == 0 {
                 continue;
             }
-            edges[k] = VOTED;
+            // The angle bin nearest the pixel's edge normal.
+            let normal = normal_of.map(|f| (usize::from(f(k)) + THETA_STEP_DEG / 2) / THETA_STEP_DEG % THETAS);
+            edges[k] = VOTED + normal.unwrap_or(0) as u8;
             let (u, v) = ((k % w) as f32, (k / w) as f32);
-            let Some(best) = self.vote(u, v, self.normal_of(k), params.threshold) else { continue };
+            let Some(best) = self.vote(u, v, normal, params.threshold) else { continue };
             let (c, s) = (self.cos[best], self.sin[best]);
             if let Some(seg) = self.follow(edges, w, h, (u, v), (-s, c), params) {
                 out.push(seg);
             }
         }
-    }
-
-    /// The angle bin nearest a pixel's edge normal when voting is restricted
-    /// to a window around it.
-    fn normal_of(&self, k: usize) -> Option<usize> {
-        let bin = |n: u8| (usize::from(n) + THETA_STEP_DEG / 2) / THETA_STEP_DEG % THETAS;
-        (self.window < THETAS / 2).then(|| bin(self.normals[k]))
     }
 
     /// Writes into `self.bins` the accumulator index of each angle pixel `(u, v)`
@@ -176,23 +171,18 @@ impl Hough {
     #[inline(always)]
     fn bins(&mut self, u: f32, v: f32, normal: Option<usize>) -> (usize, usize) {
         let (first, count) = match normal {
-            Some(n) => (n + THETAS - self.window, 2 * self.window + 1),
+            Some(n) => ((n + THETAS - self.window) % THETAS, 2 * self.window + 1),
             None => (0, THETAS),
         };
         let bins = &mut self.bins[..THETAS];
         // rho + offset + 0.5 in fixed point, floored by the shift (it is never negative).
         let (u, v) = (u as i32, v as i32);
         let shift = self.offset as i32 * ONE + ONE / 2;
-        let (cos, sin, base) = (&self.cos_fixed[..THETAS], &self.sin_fixed[..THETAS], &self.base[..THETAS]);
-        if count == THETAS {
-            for (((b, &c), &s), &row) in bins.iter_mut().zip(cos).zip(sin).zip(base) {
-                *b = row + ((u * c + v * s + shift) >> SHIFT) as u32;
-            }
-        } else {
-            for (j, b) in bins[..count].iter_mut().enumerate() {
-                let t = (first + j) % THETAS;
-                *b = base[t] + ((u * cos[t] + v * sin[t] + shift) >> SHIFT) as u32;
-            }
+        // The window's angles as one run of the tables' two turns.
+        let run = first..first + count;
+        let (cos, sin, base) = (&self.cos_fixed[run.clone()], &self.sin_fixed[run.clone()], &self.base[run]);
+        for (((b, &c), &s), &row) in bins.iter_mut().zip(cos).zip(sin).zip(base) {
+            *b = row + ((u * c + v * s + shift) >> SHIFT) as u32;
         }
         (first, count)
     }
@@ -266,11 +256,12 @@ impl Hough {
         let long = seg.length() >= params.min_length_px;
         for &(x, y) in &found {
             let idx = y as usize * w + x as usize;
-            let voted = edges[idx] == VOTED;
+            let voted = edges[idx] >= VOTED;
+            let normal = (self.window < THETAS / 2).then(|| usize::from(edges[idx].saturating_sub(VOTED)));
             edges[idx] = 0;
             // Only pixels that voted hold votes to withdraw.
             if long && voted {
-                self.withdraw(x, y, self.normal_of(idx));
+                self.withdraw(x, y, normal);
             }
         }
         self.found = found;
@@ -281,6 +272,14 @@ impl Hough {
 
 /// Edge pixels within one pixel of the line through `start` along `dir`,
 /// walking both ways until a gap longer than `max_gap` or the border.
+///
+/// [`STEPS`] steps at a time, with no branch on the pixels: the steps'
+/// positions and their three pixels across the line (a vectorised loop),
+/// whether each pixel is an edge, where the walk stops in the batch, then
+/// the edge pixels before that kept in order. The same pixels, in the same
+/// order, as a walk step by step ([`tests::walk_step_by_step`]), which
+/// mispredicted a branch each time the line crossed from one row (or
+/// column) of pixels to the next.
 #[inline(always)]
 fn walk(
     edges: &[u8],
@@ -294,46 +293,78 @@ fn walk(
     found.clear();
     found.push((start.0.round(), start.1.round()));
     let normal = (-dir.1, dir.0);
+    let (right, bottom) = (w as f32 - 0.5, h as f32 - 0.5);
+    let across = [0.0f32, -1.0, 1.0];
+    let (mut xs, mut ys, mut index) = ([[0f32; 3]; STEPS], [[0f32; 3]; STEPS], [[0u32; 3]; STEPS]);
+    let (mut inside, mut hits) = ([false; STEPS], [[false; 3]; STEPS]);
+    let (wf, hf) = (w as f32, h as f32);
     for sign in [1.0f32, -1.0] {
         let mut gap = 0;
-        let mut t = 1.0f32;
+        let mut t0 = 1.0f32;
         loop {
-            let (x, y) = (start.0 + sign * t * dir.0, start.1 + sign * t * dir.1);
-            if x < -0.5 || y < -0.5 || x > w as f32 - 0.5 || y > h as f32 - 0.5 {
-                break;
-            }
-            let mut hit = false;
-            for d in [0.0f32, -1.0, 1.0] {
-                let (xi, yi) = (nearest(x + d * normal.0), nearest(y + d * normal.1));
-                if xi >= 0
-                    && yi >= 0
-                    && (xi as usize) < w
-                    && (yi as usize) < h
-                    && edges[yi as usize * w + xi as usize] != 0
-                {
-                    found.push((xi as f32, yi as f32));
-                    hit = true;
+            for j in 0..STEPS {
+                let t = t0 + j as f32;
+                let (x, y) = (start.0 + sign * t * dir.0, start.1 + sign * t * dir.1);
+                inside[j] = !(x < -0.5 || y < -0.5 || x > right || y > bottom);
+                for c in 0..3 {
+                    let (xi, yi) = (nearest(x + across[c] * normal.0), nearest(y + across[c] * normal.1));
+                    let ok = (xi >= 0.0) & (yi >= 0.0) & (xi < wf) & (yi < hf);
+                    (xs[j][c], ys[j][c]) = (xi, yi);
+                    // 0 for a pixel outside the image, which is no edge.
+                    index[j][c] = if ok { whole(yi) * w as u32 + whole(xi) + 1 } else { 0 };
                 }
             }
-            if hit {
-                gap = 0;
-            } else {
-                gap += 1;
-                if gap > max_gap {
+            for j in 0..STEPS {
+                for c in 0..3 {
+                    let k = index[j][c] as usize;
+                    hits[j][c] = (k > 0) & (edges.get(k.wrapping_sub(1)).copied().unwrap_or(0) != 0);
+                }
+            }
+            let mut stop = STEPS;
+            for j in 0..STEPS {
+                let hit = hits[j][0] | hits[j][1] | hits[j][2];
+                gap = if hit { 0 } else { gap + 1 };
+                if !inside[j] || gap > max_gap {
+                    stop = j;
                     break;
                 }
             }
-            t += 1.0;
+            // Each pixel written to the next free slot, which it keeps if it is an edge.
+            let mut n = found.len();
+            found.resize(n + 3 * stop, (0.0, 0.0));
+            for j in 0..stop {
+                for c in 0..3 {
+                    found[n] = (xs[j][c], ys[j][c]);
+                    n += usize::from(hits[j][c]);
+                }
+            }
+            found.truncate(n);
+            if stop < STEPS {
+                break;
+            }
+            t0 += STEPS as f32;
         }
     }
 }
 
-/// The integer nearest to `x`, halves up: `floor(x + 0.5)` without the
-/// library call that `round` is on the baseline x86-64 target.
-fn nearest(x: f32) -> i32 {
-    let y = x + 0.5;
-    let i = y as i32;
-    i - i32::from((i as f32) > y)
+/// Steps of a walk taken at once.
+const STEPS: usize = 16;
+
+/// The integer nearest to `x`, halves up: `floor(x + 0.5)`, as a float (a
+/// vectorised rounding, where a conversion to an integer with Rust's
+/// saturating semantics is done lane by lane).
+#[inline(always)]
+fn nearest(x: f32) -> f32 {
+    (x + 0.5).floor()
+}
+
+/// A whole number in `[0, 2^23)` held as a float, as an integer: added to
+/// 2^23 it is the mantissa (the float's integer conversion without the
+/// range checks that keep it from vectorising).
+#[inline(always)]
+fn whole(x: f32) -> u32 {
+    const TWO_23: f32 = 8_388_608.0;
+    (x + TWO_23).to_bits() - TWO_23.to_bits()
 }
 
 /// Principal direction of a pixel set.
@@ -387,6 +418,70 @@ mod tests {
         ((u - x0) * dy - (v - y0) * dx).abs() / dx.hypot(dy)
     }
 
+    /// The walk one step at a time: [`walk`]'s reference.
+    pub(super) fn walk_step_by_step(
+        edges: &[u8],
+        (w, h): (usize, usize),
+        start: (f32, f32),
+        dir: (f32, f32),
+        max_gap: u32,
+    ) -> Vec<(f32, f32)> {
+        let mut found = vec![(start.0.round(), start.1.round())];
+        let normal = (-dir.1, dir.0);
+        for sign in [1.0f32, -1.0] {
+            let (mut gap, mut t) = (0, 1.0f32);
+            loop {
+                let (x, y) = (start.0 + sign * t * dir.0, start.1 + sign * t * dir.1);
+                if x < -0.5 || y < -0.5 || x > w as f32 - 0.5 || y > h as f32 - 0.5 {
+                    break;
+                }
+                let mut hit = false;
+                for d in [0.0f32, -1.0, 1.0] {
+                    let (xi, yi) = ((x + d * normal.0 + 0.5).floor() as i64, (y + d * normal.1 + 0.5).floor() as i64);
+                    let inside = xi >= 0 && yi >= 0 && (xi as usize) < w && (yi as usize) < h;
+                    if inside && edges[yi as usize * w + xi as usize] != 0 {
+                        found.push((xi as f32, yi as f32));
+                        hit = true;
+                    }
+                }
+                gap = if hit { 0 } else { gap + 1 };
+                if gap > max_gap {
+                    break;
+                }
+                t += 1.0;
+            }
+        }
+        found
+    }
+
+    #[test]
+    fn the_walk_by_batches_finds_the_pixels_of_the_walk_step_by_step() {
+        // Random masks, dense and sparse, lines in every direction from anywhere, to the borders.
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let (mut found, mut walks) = (Vec::new(), 0);
+        for (w, h) in [(64, 48), (17, 100), (200, 5)] {
+            for density in [0.05, 0.4, 0.9] {
+                let edges: Vec<u8> = (0..w * h).map(|_| u8::from(next() < density)).collect();
+                for _ in 0..200 {
+                    let start = (next() * w as f32, next() * h as f32);
+                    let angle = next() * std::f32::consts::TAU;
+                    let max_gap = (next() * 6.0) as u32;
+                    walk(&edges, w, h, start, (angle.cos(), angle.sin()), max_gap, &mut found);
+                    let expected = walk_step_by_step(&edges, (w, h), start, (angle.cos(), angle.sin()), max_gap);
+                    assert_eq!(found, expected, "{w} x {h}, density {density}, from {start:?} at {angle} rad");
+                    walks += usize::from(found.len() > 2 * STEPS);
+                }
+            }
+        }
+        assert!(walks > 100, "{walks} walks longer than a batch");
+    }
+
     #[test]
     fn recovers_known_segments() {
         let (w, h) = (200, 150);
@@ -408,7 +503,7 @@ mod tests {
             let dir = (line.1 .0 - line.0 .0, line.1 .1 - line.0 .1);
             ((dir.1.atan2(dir.0).to_degrees() + 90.0).rem_euclid(180.0).round() as u32 % 180) as u8
         };
-        let normals: Vec<u8> = pixels.iter().map(|&k| normal_of(k)).collect();
+        let normals = |k: usize| normal_of(k as u32);
         let mut out_directed = Vec::new();
         hough.segments(&mut directed, &pixels, Some((&normals, 10)), (w, h), &params, &mut out_directed);
         for ((a, b), out) in truth.iter().flat_map(|&t| [(t, &out), (t, &out_directed)]) {

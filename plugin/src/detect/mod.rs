@@ -267,7 +267,6 @@ pub struct StairEdgeDetector {
     stack: Vec<u32>,
     edges: Vec<u8>,
     found: Vec<u32>,
-    normals: Vec<u8>,
     hough: hough::Hough,
     keep_stages: bool,
     stages: Stages,
@@ -365,7 +364,6 @@ impl StairEdgeDetector {
             stack: Vec::new(),
             edges: Vec::new(),
             found: Vec::new(),
-            normals: Vec::new(),
             hough: hough::Hough::default(),
             keep_stages: false,
             stages: Stages::default(),
@@ -425,12 +423,10 @@ impl StairEdgeDetector {
             min_length_px: self.config.min_line_px,
             max_gap_px: self.config.max_gap_px,
         };
-        let directed = self.config.hough_window_deg < 90;
-        if directed {
-            let derivative = canny::aligned_view(&self.derivative, w * h);
-            canny::normal_angles(derivative, w, &self.found, &mut self.normals);
-        }
-        let normals = directed.then_some((&self.normals[..], self.config.hough_window_deg));
+        let derivative = canny::aligned_view(&self.derivative, w * h);
+        let normal_of = |k: usize| canny::normal_at(derivative, w, k);
+        let normals = (self.config.hough_window_deg < 90)
+            .then_some((&normal_of as &dyn Fn(usize) -> u8, self.config.hough_window_deg));
         self.hough.segments(&mut self.edges, &self.found, normals, (w, h), &params, &mut self.stages.candidates);
         let c = &self.config;
         let LineScratch {
