@@ -80,9 +80,11 @@ pub struct DetectorConfig {
     pub hough_threshold: u32,
     /// Each edge pixel votes only for line angles within this of its own
     /// gradient direction \[deg\]; 90 or more votes at every angle, as the
-    /// plain transform does. Default `90`: on the simulated Kinect a window
-    /// of 15 deg loses 5 % of the detections (the Sobel direction of the
-    /// inverse depth's derivative scatters at far range) for 10 % of the time.
+    /// plain transform does. Default `90`: on the simulated paper trials,
+    /// windows of 15 to 60 deg keep 95.5-96.3 % of the detections and save
+    /// up to 6 % of the time, but the bookshelf negative then gives 1 or 2
+    /// detections in 500 frames with windows of 15, 20 and 60 deg (none with
+    /// 30 and 45): the votes' spurious peaks change, not in one direction.
     pub hough_window_deg: u32,
     /// Shortest line segment \[px\]. Default `25`.
     pub min_line_px: f32,
