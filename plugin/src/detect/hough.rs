@@ -87,9 +87,9 @@ impl Hough {
         /// `pixels` lists the indices of its edge pixels. With `normals` (an edge
         /// pixel's normal angle in whole degrees, `0..180`, from its index, asked
         /// once for each pixel that votes; and a window in degrees below 90), a
-        /// pixel votes only for the angles within the window of its own normal (O'Gorman and Clowes' gradient-directed voting),
-        /// which cuts the votes by `180 / (2 window + 1)` and the spurious peaks
-        /// with them; without, it votes at every angle. An image wider or taller
+        /// pixel votes only for the angles within the window of its own normal
+        /// (O'Gorman and Clowes' gradient-directed voting), which cuts the votes
+        /// by `180 / (2 window + 1)` and the spurious peaks with them; without, it votes at every angle. An image wider or taller
         /// than [`MAX_SIDE`] gives none.
         /// With AVX2 where the CPU has it (the vote's bins eight at a time).
         pub fn segments(
@@ -256,11 +256,10 @@ impl Hough {
         let long = seg.length() >= params.min_length_px;
         for &(x, y) in &found {
             let idx = y as usize * w + x as usize;
-            let voted = edges[idx] >= VOTED;
-            let normal = (self.window < THETAS / 2).then(|| usize::from(edges[idx].saturating_sub(VOTED)));
-            edges[idx] = 0;
-            // Only pixels that voted hold votes to withdraw.
-            if long && voted {
+            let mark = std::mem::take(&mut edges[idx]);
+            // Only pixels that voted hold votes to withdraw, around the angle they were marked with.
+            if long && mark >= VOTED {
+                let normal = (self.window < THETAS / 2).then(|| usize::from(mark - VOTED));
                 self.withdraw(x, y, normal);
             }
         }
@@ -310,14 +309,13 @@ fn walk(
                     let (xi, yi) = (nearest(x + across[c] * normal.0), nearest(y + across[c] * normal.1));
                     let ok = (xi >= 0.0) & (yi >= 0.0) & (xi < wf) & (yi < hf);
                     (xs[j][c], ys[j][c]) = (xi, yi);
-                    // 0 for a pixel outside the image, which is no edge.
-                    index[j][c] = if ok { whole(yi) * w as u32 + whole(xi) + 1 } else { 0 };
+                    // Past the mask's end for a pixel outside the image, which is no edge.
+                    index[j][c] = if ok { whole(yi) * w as u32 + whole(xi) } else { u32::MAX };
                 }
             }
             for j in 0..STEPS {
                 for c in 0..3 {
-                    let k = index[j][c] as usize;
-                    hits[j][c] = (k > 0) & (edges.get(k.wrapping_sub(1)).copied().unwrap_or(0) != 0);
+                    hits[j][c] = edges.get(index[j][c] as usize).is_some_and(|&e| e != 0);
                 }
             }
             let mut stop = STEPS;
