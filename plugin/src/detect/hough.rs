@@ -68,7 +68,8 @@ pub struct Hough {
     /// across 0 is one run.
     cos_fixed: Vec<i32>,
     sin_fixed: Vec<i32>,
-    /// Where each angle's row of the accumulator starts, over two turns too.
+    /// Where each angle's row of the accumulator starts, less the row's
+    /// lowest bin (modulo 2^32), over two turns too.
     base: Vec<u32>,
     /// One vote's accumulator indices and new counts, one per angle.
     bins: Vec<u32>,
@@ -78,7 +79,9 @@ pub struct Hough {
     points: Vec<u32>,
     found: Vec<(f32, f32)>,
     found_before: Vec<(f32, f32)>,
-    rhos: usize,
+    /// The image size `base` is for, and the accumulator's bins.
+    size: (usize, usize),
+    cells: usize,
 }
 
 impl Hough {
@@ -128,10 +131,9 @@ impl Hough {
         }
         // rho = u cos + v sin lies in (-w, diagonal) for theta in [0, 180).
         let offset = w as f32;
-        let rhos = w + (w as f32).hypot(h as f32).ceil() as usize + 2;
-        if rhos != self.rhos || self.base.len() != 2 * THETAS {
-            self.rhos = rhos;
-            self.base = (0..2 * THETAS).map(|t| (t % THETAS * rhos) as u32).collect();
+        if (w, h) != self.size || self.base.len() != 2 * THETAS {
+            self.size = (w, h);
+            self.layout(w, h);
         }
         self.offset = offset;
         self.window = THETAS / 2;
@@ -140,7 +142,7 @@ impl Hough {
             normal_of
         });
         self.accumulator.clear();
-        self.accumulator.resize(THETAS * self.rhos, 0);
+        self.accumulator.resize(self.cells, 0);
         self.bins.resize(THETAS, 0);
         self.votes.resize(THETAS, 0);
         self.points.clear();
@@ -163,6 +165,26 @@ impl Hough {
         }
     }
 
+    /// The accumulator's rows for a w x h image: each angle's row holds only
+    /// the rho bins that the image's pixels reach at that angle, found at
+    /// its corners (as the bin is monotone in `u cos + v sin`), which is
+    /// half the bins of rows all as long as the widest, and half the cache
+    /// lines that the votes touch.
+    fn layout(&mut self, w: usize, h: usize) {
+        let shift = w as i32 * ONE + ONE / 2;
+        let (x, y) = (w as i32 - 1, h as i32 - 1);
+        let mut start = 0u32;
+        let mut base = Vec::with_capacity(THETAS);
+        for (&c, &s) in self.cos_fixed[..THETAS].iter().zip(&self.sin_fixed[..THETAS]) {
+            let bins = [(0, 0), (x, 0), (0, y), (x, y)].map(|(u, v)| (u * c + v * s + shift) >> SHIFT);
+            let (lo, hi) = (bins.iter().min().copied().unwrap_or(0), bins.iter().max().copied().unwrap_or(0));
+            base.push(start.wrapping_sub(lo as u32));
+            start += (hi - lo + 1) as u32;
+        }
+        self.cells = start as usize;
+        self.base = base.iter().chain(&base).copied().collect();
+    }
+
     /// Writes into `self.bins` the accumulator index of each angle pixel `(u, v)`
     /// votes at: every angle, or those within `window` of its edge normal.
     /// Returns the first angle and how many there are. A loop with no stores to
@@ -182,7 +204,7 @@ impl Hough {
         let run = first..first + count;
         let (cos, sin, base) = (&self.cos_fixed[run.clone()], &self.sin_fixed[run.clone()], &self.base[run]);
         for (((b, &c), &s), &row) in bins.iter_mut().zip(cos).zip(sin).zip(base) {
-            *b = row + ((u * c + v * s + shift) >> SHIFT) as u32;
+            *b = row.wrapping_add(((u * c + v * s + shift) >> SHIFT) as u32);
         }
         (first, count)
     }
@@ -478,6 +500,32 @@ mod tests {
             }
         }
         assert!(walks > 100, "{walks} walks longer than a batch");
+    }
+
+    #[test]
+    fn each_angle_has_a_row_of_the_bins_its_pixels_reach_and_no_more() {
+        for (w, h) in [(37, 23), (1, 1), (64, 3), (2, 90)] {
+            let mut hough = Hough::default();
+            hough.segments(
+                &mut vec![0; w * h],
+                &[],
+                None,
+                (w, h),
+                &HoughParams { threshold: 20, min_length_px: 25.0, max_gap_px: 3 },
+                &mut Vec::new(),
+            );
+            let mut rows = vec![(usize::MAX, 0); THETAS];
+            for (u, v) in (0..w * h).map(|k| (k % w, k / w)) {
+                hough.bins(u as f32, v as f32, None);
+                for (row, &b) in rows.iter_mut().zip(&hough.bins) {
+                    *row = (row.0.min(b as usize), row.1.max(b as usize));
+                }
+            }
+            // In order, end to end, from 0 to the last bin.
+            assert_eq!(rows[0].0, 0, "{w} x {h}");
+            assert!(rows.windows(2).all(|p| p[1].0 == p[0].1 + 1), "{w} x {h}: {rows:?}");
+            assert_eq!(rows[THETAS - 1].1 + 1, hough.accumulator.len(), "{w} x {h}");
+        }
     }
 
     #[test]
