@@ -18,22 +18,24 @@ pub const SMOOTH5: [f32; 5] = [0.0625, 0.25, 0.375, 0.25, 0.0625];
 const R: usize = 2;
 
 /// Ring buffers of [`filter`]: five rows of the horizontal smoothing pass
-/// (weighted values and weights), three of the smoothed image.
+/// (weighted values and weights), three of the smoothed image, four of the
+/// derivative and of its gradient magnitude.
 #[derive(Debug, Default)]
 pub struct FilterScratch {
     numerator: Vec<f32>,
     weight: Vec<f32>,
     smooth: Vec<f32>,
     row_value: Vec<f32>,
+    derivative: Vec<f32>,
+    magnitude: Vec<f32>,
 }
 
-/// What [`filter`] writes, each w x h (`derivative` and `magnitude` best
-/// from [`aligned`]).
+/// What [`filter`] writes whole, each w x h.
 pub struct Filtered<'a> {
-    /// The vertical derivative of the smoothed inverse depth: Canny's input.
-    pub derivative: &'a mut [f32],
-    /// Its squared Sobel magnitude / 64 (0 where undefined).
-    pub magnitude: &'a mut [f32],
+    /// The vertical derivative of the smoothed inverse depth, Canny's input,
+    /// when it is wanted whole (best from [`aligned`]); its rows reach
+    /// [`filter`]'s caller either way.
+    pub derivative: Option<&'a mut [f32]>,
     /// 1 where the smoothed image has no value (a real hole), else 0.
     pub holes: &'a mut Vec<u8>,
 }
@@ -47,35 +49,54 @@ pub struct Filtered<'a> {
 ///    that an isolated dropout is filled from its neighbours instead of
 ///    blanking every filter window that touches it, and only real holes stay
 ///    holes;
-/// 3. the central vertical difference `(f[v+1] - f[v-1]) / 2`;
-/// 4. the Sobel gradient of that, / 8, squared.
+/// 3. the central vertical difference `(f[v+1] - f[v-1]) / 2` (NaN on the
+///    first and last rows);
+/// 4. the Sobel gradient of that, / 8, squared (0 on the border and where
+///    any input is NaN).
+///
+/// Each row `v` in `1..h - 1` goes to `rows` ([`RowSink::row`]) as soon
+/// as it is complete, in order, with the rows above and below it
+/// (`[v - 1, v, v + 1]` of each), so that the suppression reads them while
+/// they are in cache and the magnitude never takes a whole image.
 ///
 /// The same bits as the four passes one after the other
 /// ([`tests::four_passes`]), with the intermediate images reduced to rings
 /// of rows.
 #[inline(always)]
-pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, out: Filtered) {
-    let Filtered { derivative, magnitude, holes } = out;
+pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, out: Filtered, rows: &mut impl RowSink) {
+    let Filtered { mut derivative, holes } = out;
     holes.resize(w * h, 1);
-    let sizes = [depth.len(), derivative.len(), magnitude.len()];
-    if w <= 2 * R || h <= 2 * R || sizes.iter().any(|&n| n != w * h) {
-        derivative.fill(f32::NAN);
-        magnitude.fill(0.0);
+    let whole_fits = derivative.as_ref().is_none_or(|d| d.len() == w * h);
+    if w <= 2 * R || h <= 2 * R || depth.len() != w * h || !whole_fits {
+        if let Some(d) = derivative {
+            d.fill(f32::NAN);
+        }
         holes.fill(1);
         return;
     }
-    let FilterScratch { numerator, weight, smooth, row_value } = scratch;
+    let FilterScratch { numerator, weight, smooth, row_value, derivative: ring_d, magnitude: ring_m } = scratch;
     let numerator = aligned(numerator, 5 * w);
     let weight = aligned(weight, 5 * w);
     let smooth = aligned(smooth, 3 * w);
     let row_value = aligned(row_value, w);
+    let ring_d = aligned(ring_d, 4 * w);
+    let ring_m = aligned(ring_m, 4 * w);
     let inverse = |z: f32| if is_valid(z) { 1.0 / z } else { f32::NAN };
     let row = |k: usize| k * w..(k + 1) * w;
-    derivative[row(0)].fill(f32::NAN);
+    // Row k of a ring of four, and rows v - 1, v and v + 1.
+    let slot = |k: usize| row(k % 4);
+    fn three(ring: &[f32], w: usize, v: usize) -> [&[f32]; 3] {
+        [v - 1, v, v + 1].map(|k| &ring[k % 4 * w..(k % 4 + 1) * w])
+    }
+    ring_d[slot(0)].fill(f32::NAN);
+    ring_m[slot(0)].fill(0.0);
+    if let Some(whole) = derivative.as_deref_mut() {
+        whole[row(0)].fill(f32::NAN);
+    }
     for s in 0..h {
-        let slot = row(s % 3);
+        let smoothed = row(s % 3);
         if s < R || s >= h - R {
-            smooth[slot.clone()].fill(f32::NAN);
+            smooth[smoothed.clone()].fill(f32::NAN);
         } else {
             // The horizontal pass runs R rows ahead of the smoothed row.
             let first = if s == R { 0 } else { s + R };
@@ -86,23 +107,43 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
             }
             let nums: [&[f32]; 5] = std::array::from_fn(|t| &numerator[row((s + t - R) % 5)]);
             let dens: [&[f32]; 5] = std::array::from_fn(|t| &weight[row((s + t - R) % 5)]);
-            vertical_row(nums, dens, &mut smooth[slot.clone()]);
+            vertical_row(nums, dens, &mut smooth[smoothed.clone()]);
         }
-        for (hole, x) in holes[row(s)].iter_mut().zip(&smooth[slot.clone()]) {
+        for (hole, x) in holes[row(s)].iter_mut().zip(&smooth[smoothed.clone()]) {
             *hole = u8::from(x.is_nan());
         }
-        if s >= 2 {
-            let d = s - 1;
-            derivative_row(&smooth[row((s - 2) % 3)], &smooth[slot], &mut derivative[row(d)]);
-            if d >= 2 {
-                magnitude_row(&derivative[(d - 2) * w..(d + 1) * w], &mut magnitude[row(d - 1)]);
+        if s < 2 {
+            continue;
+        }
+        // Derivative row d, then the magnitude of row d - 1, which completes row d - 2.
+        let d = s - 1;
+        derivative_row(&smooth[row((s - 2) % 3)], &smooth[smoothed], &mut ring_d[slot(d)]);
+        if let Some(whole) = derivative.as_deref_mut() {
+            whole[row(d)].copy_from_slice(&ring_d[slot(d)]);
+        }
+        if d >= 2 {
+            magnitude_row(three(ring_d, w, d - 1), &mut ring_m[slot(d - 1)]);
+            if d >= 3 {
+                rows.row(d - 2, three(ring_d, w, d - 2), three(ring_m, w, d - 2));
             }
         }
     }
-    derivative[row(h - 1)].fill(f32::NAN);
-    magnitude_row(&derivative[(h - 3) * w..], &mut magnitude[row(h - 2)]);
-    magnitude[row(0)].fill(0.0);
-    magnitude[row(h - 1)].fill(0.0);
+    // The last derivative row is NaN, the last magnitude row 0.
+    ring_d[slot(h - 1)].fill(f32::NAN);
+    if let Some(whole) = derivative {
+        whole[row(h - 1)].fill(f32::NAN);
+    }
+    magnitude_row(three(ring_d, w, h - 2), &mut ring_m[slot(h - 2)]);
+    rows.row(h - 3, three(ring_d, w, h - 3), three(ring_m, w, h - 3));
+    ring_m[slot(h - 1)].fill(0.0);
+    rows.row(h - 2, three(ring_d, w, h - 2), three(ring_m, w, h - 2));
+}
+
+/// What takes [`filter`]'s rows.
+pub trait RowSink {
+    /// Row `v` of the derivative and of its squared gradient magnitude, with
+    /// the rows above and below it (`[v - 1, v, v + 1]`).
+    fn row(&mut self, v: usize, derivative: [&[f32]; 3], magnitude: [&[f32]; 3]);
 }
 
 /// `n` values of `buffer` from its first address on a 64-byte boundary (a
@@ -187,10 +228,9 @@ fn derivative_row(up: &[f32], down: &[f32], out: &mut [f32]) {
 /// The squared Sobel magnitude / 64 of the middle row of `rows` (three rows
 /// of `out`'s width), 0 at both ends and where any input is NaN.
 #[inline(always)]
-fn magnitude_row(rows: &[f32], out: &mut [f32]) {
+fn magnitude_row([up, mid, down]: [&[f32]; 3], out: &mut [f32]) {
     let w = out.len();
     let n = w - 2;
-    let (up, mid, down) = (&rows[..w], &rows[w..2 * w], &rows[2 * w..3 * w]);
     // Nine shifted views of length n, so that the loop has no bounds checks.
     let [u0, u1, u2] = [&up[..n], &up[1..n + 1], &up[2..n + 2]];
     let [m0, m2] = [&mid[..n], &mid[2..n + 2]];
@@ -206,38 +246,80 @@ fn magnitude_row(rows: &[f32], out: &mut [f32]) {
     }
 }
 
-/// Canny's non-maximum suppression and hysteresis on `image` (NaN = no
-/// data, never an edge), given its squared gradient `magnitude` from
-/// [`filter`] (Sobel / 8, in image units per pixel): edges into `edges`
-/// (1 = edge), and the indices of the edge pixels into `found`. `low` and
-/// `high` are the hysteresis thresholds in those units; `stack` is scratch.
-#[inline(always)]
-pub fn suppress_and_link(
-    image: &[f32],
-    magnitude: &[f32],
-    (w, h): (usize, usize),
-    (low, high): (f32, f32),
-    stack: &mut Vec<u32>,
-    edges: &mut Vec<u8>,
-    found: &mut Vec<u32>,
-) {
-    edges.clear();
-    edges.resize(w * h, 0);
-    found.clear();
-    stack.clear();
-    if w < 3 || h < 3 || image.len() != w * h || magnitude.len() != w * h {
-        return;
+/// Scratch of [`Suppression`]: the strong candidates still to link, and
+/// the weak ones.
+#[derive(Debug, Default)]
+pub struct LinkScratch {
+    stack: Vec<u32>,
+    weak: Vec<u32>,
+}
+
+/// Canny's non-maximum suppression, row by row as [`filter`] completes
+/// them (its [`RowSink`]), then its hysteresis ([`Suppression::link`]):
+/// edges into `edges` (1 = edge), and the indices of the edge pixels into
+/// `found`.
+pub struct Suppression<'a> {
+    w: usize,
+    h: usize,
+    low2: f32,
+    high2: f32,
+    edges: &'a mut Vec<u8>,
+    found: &'a mut Vec<u32>,
+    scratch: &'a mut LinkScratch,
+}
+
+impl<'a> Suppression<'a> {
+    /// A suppression over a w x h image with the hysteresis thresholds `low`
+    /// and `high`, in the units of [`filter`]'s gradient (Sobel / 8, image
+    /// units per pixel).
+    ///
+    /// `edges` and `found` come in as the last suppression left them, or
+    /// with pixels of `edges` cleared since (the boundary test and the Hough
+    /// transform clear some), or `edges` of another size: then it is all
+    /// cleared. Only the pixels that `found` lists are cleared otherwise,
+    /// and only the candidates are written, so that a frame costs its
+    /// candidates rather than two passes over its w x h mask.
+    pub fn new(
+        (w, h): (usize, usize),
+        (low, high): (f32, f32),
+        scratch: &'a mut LinkScratch,
+        edges: &'a mut Vec<u8>,
+        found: &'a mut Vec<u32>,
+    ) -> Self {
+        if edges.len() == w * h {
+            for &k in found.iter() {
+                if let Some(e) = edges.get_mut(k as usize) {
+                    *e = 0;
+                }
+            }
+        } else {
+            edges.clear();
+            edges.resize(w * h, 0);
+        }
+        found.clear();
+        scratch.stack.clear();
+        scratch.weak.clear();
+        Self { w, h, low2: low * low, high2: high * high, edges, found, scratch }
     }
-    let (low2, high2) = (low * low, high * high);
-    // Magnitudes are never negative, so their bit patterns order like the
-    // floats and a block's maximum is a vectorised integer reduction: wide
-    // blocks first, as most have no candidate at all, then narrow ones.
-    let low_bits = low2.to_bits();
-    let below = |block: &[f32]| block.iter().fold(0u32, |a, m| a.max(m.to_bits())) < low_bits;
-    let mut marks = [0u8; BLOCK];
-    for v in 1..h - 1 {
-        let row = &magnitude[v * w..(v + 1) * w];
-        for (c, chunk) in row.chunks(WIDE).enumerate() {
+
+    /// Suppresses row `v` (in `1..h - 1`) given `image`'s rows `v - 1`, `v`
+    /// and `v + 1` (NaN = no data, never an edge) and their squared
+    /// gradient `magnitude`, each w wide; rows of another width are skipped.
+    #[inline(always)]
+    fn suppress_row(&mut self, v: usize, image: [&[f32]; 3], magnitude: [&[f32]; 3]) {
+        let Self { w, h, low2, high2, .. } = *self;
+        let LinkScratch { stack, weak } = &mut *self.scratch;
+        if w < 3 || v == 0 || v + 1 >= h || image.iter().chain(&magnitude).any(|r| r.len() != w) {
+            return;
+        }
+        // Magnitudes are never negative, so their bit patterns order like the
+        // floats and a block's maximum is a vectorised integer reduction: wide
+        // blocks first, as most have no candidate at all, then narrow ones.
+        let low_bits = low2.to_bits();
+        let below = |block: &[f32]| block.iter().fold(0u32, |a, m| a.max(m.to_bits())) < low_bits;
+        let mut marks = [0u8; BLOCK];
+        let [m_up, m_mid, m_down] = magnitude;
+        for (c, chunk) in m_mid.chunks(WIDE).enumerate() {
             if below(chunk) {
                 continue;
             }
@@ -249,9 +331,15 @@ pub fn suppress_and_link(
                 let k0 = v * w + u0;
                 if u0 > 0 && u0 + BLOCK < w {
                     // Inside the border: the whole block at once.
-                    suppress_block(image, magnitude, w, k0, (low2, high2), &mut marks);
-                    edges[k0..k0 + BLOCK].copy_from_slice(&marks);
-                    stack.extend((0..BLOCK).filter(|&j| marks[j] == 2).map(|j| (k0 + j) as u32));
+                    suppress_block(image, magnitude, u0, (low2, high2), &mut marks);
+                    self.edges[k0..k0 + BLOCK].copy_from_slice(&marks);
+                    for (j, &mark) in marks.iter().enumerate() {
+                        match mark {
+                            2 => stack.push((k0 + j) as u32),
+                            1 => weak.push((k0 + j) as u32),
+                            _ => {}
+                        }
+                    }
                     continue;
                 }
                 for (j, &m) in block.iter().enumerate() {
@@ -259,44 +347,61 @@ pub fn suppress_and_link(
                     if u == 0 || u == w - 1 || m < low2 {
                         continue;
                     }
-                    let (gx, gy) = sobel(&image[(v - 1) * w..], &image[v * w..], &image[(v + 1) * w..], u);
-                    let step = match direction(gx, gy) {
-                        Direction::Across => 1,
-                        Direction::Down => w,
-                        Direction::Falling => w + 1,
-                        Direction::Rising => w - 1,
+                    let (gx, gy) = sobel(image[0], image[1], image[2], u);
+                    let (a, b) = match direction(gx, gy) {
+                        Direction::Across => (m_mid[u - 1], m_mid[u + 1]),
+                        Direction::Down => (m_up[u], m_down[u]),
+                        Direction::Falling => (m_up[u - 1], m_down[u + 1]),
+                        Direction::Rising => (m_up[u + 1], m_down[u - 1]),
                     };
-                    if m >= magnitude[k - step] && m > magnitude[k + step] {
-                        edges[k] = if m >= high2 { 2 } else { 1 };
+                    if m >= a && m > b {
+                        self.edges[k] = if m >= high2 { 2 } else { 1 };
                         if m >= high2 {
-                            stack.push(k as u32);
+                            stack.push(k as u32)
+                        } else {
+                            weak.push(k as u32)
                         }
                     }
                 }
             }
         }
     }
-    // Hysteresis: weak edges survive when connected to strong ones. Every
-    // surviving pixel passes through the stack exactly once.
-    while let Some(k) = stack.pop() {
-        found.push(k);
-        let k = k as usize;
-        let (u, v) = (k % w, k / w);
-        for vv in v.saturating_sub(1)..=(v + 1).min(h - 1) {
-            for uu in u.saturating_sub(1)..=(u + 1).min(w - 1) {
-                let n = vv * w + uu;
-                if edges[n] == 1 {
-                    edges[n] = 2;
-                    stack.push(n as u32);
+
+    /// The hysteresis: weak edges survive when connected to strong ones.
+    #[inline(always)]
+    pub fn link(self) {
+        let Self { w, h, edges, found, scratch, .. } = self;
+        let LinkScratch { stack, weak } = scratch;
+        // Every surviving pixel passes through the stack exactly once.
+        while let Some(k) = stack.pop() {
+            found.push(k);
+            let (u, v) = super::column_row(k as usize, w);
+            for vv in v.saturating_sub(1)..=(v + 1).min(h - 1) {
+                for uu in u.saturating_sub(1)..=(u + 1).min(w - 1) {
+                    let n = vv * w + uu;
+                    if edges[n] == 1 {
+                        edges[n] = 2;
+                        stack.push(n as u32);
+                    }
                 }
             }
         }
+        // The weak candidates left unlinked are still 1; the linked ones became 2.
+        for &k in weak.iter() {
+            if edges[k as usize] == 1 {
+                edges[k as usize] = 0;
+            }
+        }
+        for &k in found.iter() {
+            edges[k as usize] = 1;
+        }
     }
-    for &k in found.iter() {
-        edges[k as usize] = 3;
-    }
-    for e in edges.iter_mut() {
-        *e = u8::from(*e == 3);
+}
+
+impl RowSink for Suppression<'_> {
+    #[inline(always)]
+    fn row(&mut self, v: usize, image: [&[f32]; 3], magnitude: [&[f32]; 3]) {
+        self.suppress_row(v, image, magnitude);
     }
 }
 
@@ -334,31 +439,29 @@ fn direction(gx: f32, gy: f32) -> Direction {
 const TAN_22_5: f32 = 0.414_213_57;
 const TAN_67_5: f32 = 2.414_213_6;
 
-/// Non-maximum suppression of the [`BLOCK`] pixels from index `k0` of the
-/// w-wide `image` (none on its border), given their squared gradient
-/// `magnitude`: into `marks`, 2 for a strong edge (at least `high2`), 1 for a
-/// weak one (at least `low2`), else 0. The per-pixel test, in one straight
-/// loop that the compiler vectorises.
+/// Non-maximum suppression of the [`BLOCK`] pixels from column `u0` of
+/// the middle one of three `image` rows (none on its border), given their
+/// squared gradient `magnitude`: into `marks`, 2 for a strong edge (at
+/// least `high2`), 1 for a weak one (at least `low2`), else 0. The
+/// per-pixel test, in one straight loop that the compiler vectorises.
 #[inline(always)]
 fn suppress_block(
-    image: &[f32],
-    magnitude: &[f32],
-    w: usize,
-    k0: usize,
+    [up, mid, down]: [&[f32]; 3],
+    [m_up, m_mid, m_down]: [&[f32]; 3],
+    u0: usize,
     (low2, high2): (f32, f32),
     marks: &mut [u8; BLOCK],
 ) {
-    fn at(x: &[f32], k: usize) -> &[f32] {
-        &x[k..k + BLOCK]
+    // The block's pixels and their left and right neighbours.
+    fn at(x: &[f32], u0: usize) -> [&[f32]; 3] {
+        [&x[u0 - 1..u0 - 1 + BLOCK], &x[u0..u0 + BLOCK], &x[u0 + 1..u0 + 1 + BLOCK]]
     }
-    let (up, down) = (k0 - w, k0 + w);
-    let [ul, uc, ur] = [at(image, up - 1), at(image, up), at(image, up + 1)];
-    let [ml, mr] = [at(image, k0 - 1), at(image, k0 + 1)];
-    let [dl, dc, dr] = [at(image, down - 1), at(image, down), at(image, down + 1)];
-    let m = at(magnitude, k0);
-    let [m_ul, m_u, m_ur] = [at(magnitude, up - 1), at(magnitude, up), at(magnitude, up + 1)];
-    let [m_l, m_r] = [at(magnitude, k0 - 1), at(magnitude, k0 + 1)];
-    let [m_dl, m_d, m_dr] = [at(magnitude, down - 1), at(magnitude, down), at(magnitude, down + 1)];
+    let [ul, uc, ur] = at(up, u0);
+    let [ml, _, mr] = at(mid, u0);
+    let [dl, dc, dr] = at(down, u0);
+    let [m_ul, m_u, m_ur] = at(m_up, u0);
+    let [m_l, m, m_r] = at(m_mid, u0);
+    let [m_dl, m_d, m_dr] = at(m_down, u0);
     for j in 0..BLOCK {
         // `sobel`'s sums, term for term.
         let gx = (ur[j] + 2.0 * mr[j] + dr[j] - ul[j] - 2.0 * ml[j] - dl[j]) * 0.125;
@@ -410,7 +513,7 @@ pub fn normal_degrees(gx: f32, gy: f32) -> u8 {
 
 /// [`normal_degrees`] at index `k` of the w-wide `image` (not on its border).
 pub fn normal_at(image: &[f32], w: usize, k: usize) -> u8 {
-    let (u, v) = (k % w, k / w);
+    let (u, v) = super::column_row(k, w);
     let (gx, gy) = sobel(&image[(v - 1) * w..], &image[v * w..], &image[(v + 1) * w..], u);
     normal_degrees(gx, gy)
 }
@@ -436,17 +539,39 @@ mod tests {
         }
     }
 
+    /// Rows `v - 1`, `v` and `v + 1` of a w-wide image.
+    fn rows(image: &[f32], w: usize, v: usize) -> [&[f32]; 3] {
+        [v - 1, v, v + 1].map(|r| &image[r * w..(r + 1) * w])
+    }
+
     /// The squared Sobel magnitude of a whole image, 0 on its border.
     fn magnitude_of(image: &[f32], w: usize, h: usize) -> Vec<f32> {
         let mut m = vec![0.0; w * h];
         for v in 1..h - 1 {
-            magnitude_row(&image[(v - 1) * w..(v + 2) * w], &mut m[v * w..(v + 1) * w]);
+            magnitude_row(rows(image, w, v), &mut m[v * w..(v + 1) * w]);
         }
         m
     }
 
+    /// The suppression of whole images, row by row, then the hysteresis.
+    fn suppress_and_link(
+        image: &[f32],
+        magnitude: &[f32],
+        (w, h): (usize, usize),
+        thresholds: (f32, f32),
+        scratch: &mut LinkScratch,
+        edges: &mut Vec<u8>,
+        found: &mut Vec<u32>,
+    ) {
+        let mut suppression = Suppression::new((w, h), thresholds, scratch, edges, found);
+        for v in 1..h - 1 {
+            suppression.suppress_row(v, rows(image, w, v), rows(magnitude, w, v));
+        }
+        suppression.link();
+    }
+
     fn run(image: &[f32], w: usize, h: usize, low: f32, high: f32) -> Vec<u8> {
-        let (mut s, mut e, mut f) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut s, mut e, mut f) = (LinkScratch::default(), Vec::new(), Vec::new());
         let m = magnitude_of(image, w, h);
         suppress_and_link(image, &m, (w, h), (low, high), &mut s, &mut e, &mut f);
         assert_eq!(f.len(), e.iter().filter(|&&x| x == 1).count());
@@ -483,6 +608,25 @@ mod tests {
         (derivative, magnitude, smooth.iter().map(|x| u8::from(x.is_nan())).collect())
     }
 
+    /// [`filter`]'s rows as they come, into whole images of each, and in which order.
+    struct Collect {
+        w: usize,
+        derivative: Vec<f32>,
+        magnitude: Vec<f32>,
+        order: Vec<usize>,
+    }
+
+    impl RowSink for Collect {
+        fn row(&mut self, v: usize, derivative: [&[f32]; 3], magnitude: [&[f32]; 3]) {
+            let w = self.w;
+            for (r, (d, m)) in derivative.iter().zip(magnitude).enumerate() {
+                self.derivative[(v + r - 1) * w..(v + r) * w].copy_from_slice(d);
+                self.magnitude[(v + r - 1) * w..(v + r) * w].copy_from_slice(m);
+            }
+            self.order.push(v);
+        }
+    }
+
     #[test]
     fn the_one_pass_filter_gives_the_bits_of_the_four_passes() {
         // A noisy ramp with dropouts, a hole and invalid readings, at a few sizes.
@@ -501,13 +645,24 @@ mod tests {
                     }
                 })
                 .collect();
-            let (mut d, mut m, mut holes) = (vec![0.0; w * h], vec![0.0; w * h], Vec::new());
-            filter(&depth, w, h, &mut scratch, Filtered { derivative: &mut d, magnitude: &mut m, holes: &mut holes });
             let (d0, m0, holes0) = four_passes(&depth, w, h);
             let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&d), bits(&d0), "derivative, {w} x {h}");
-            assert_eq!(bits(&m), bits(&m0), "magnitude, {w} x {h}");
-            assert_eq!(holes, holes0, "holes, {w} x {h}");
+            for whole in [true, false] {
+                let (mut d, mut holes) = (vec![0.0; w * h], Vec::new());
+                // The rows as they come, into whole images of each, and in which order.
+                let mut rows =
+                    Collect { w, derivative: vec![f32::NAN; w * h], magnitude: vec![0.0; w * h], order: vec![] };
+                let out = Filtered { derivative: whole.then_some(&mut d[..]), holes: &mut holes };
+                filter(&depth, w, h, &mut scratch, out, &mut rows);
+                let Collect { derivative: d_rows, magnitude: m_rows, order, .. } = rows;
+                assert_eq!(order, (1..h - 1).collect::<Vec<_>>(), "rows, {w} x {h}");
+                if whole {
+                    assert_eq!(bits(&d), bits(&d0), "derivative, {w} x {h}");
+                }
+                assert_eq!(bits(&d_rows), bits(&d0), "derivative rows, {w} x {h}");
+                assert_eq!(bits(&m_rows), bits(&m0), "magnitude rows, {w} x {h}");
+                assert_eq!(holes, holes0, "holes, {w} x {h}");
+            }
         }
     }
 
@@ -534,7 +689,7 @@ mod tests {
                 }
             }
             // Every candidate strong: the hysteresis then keeps them all.
-            let (mut s, mut e, mut f) = (Vec::new(), Vec::new(), Vec::new());
+            let (mut s, mut e, mut f) = (LinkScratch::default(), Vec::new(), Vec::new());
             suppress_and_link(&image, &m, (w, h), (low, low), &mut s, &mut e, &mut f);
             assert_eq!(e, expected, "{w} x {h}");
             assert!(e.contains(&1), "{w} x {h}: some edges");
@@ -542,6 +697,31 @@ mod tests {
             let weak_linked = run(&image, w, h, low, high);
             assert!(weak_linked.iter().zip(&expected).all(|(&x, &y)| x <= y), "{w} x {h}");
         }
+    }
+
+    #[test]
+    fn a_second_frame_on_the_same_buffers_gives_what_a_fresh_one_gives() {
+        // Two noise frames in a row; between them some edges are cleared, as
+        // the boundary test and the Hough transform do.
+        let mut next = uniform(3);
+        let (w, h) = (90, 40);
+        let (mut s, mut e, mut f) = (LinkScratch::default(), Vec::new(), Vec::new());
+        for frame in 0..3 {
+            let image: Vec<f32> = (0..w * h).map(|_| if next() < 0.02 { f32::NAN } else { next() }).collect();
+            let m = magnitude_of(&image, w, h);
+            suppress_and_link(&image, &m, (w, h), (0.1, 0.2), &mut s, &mut e, &mut f);
+            let fresh = run(&image, w, h, 0.1, 0.2);
+            assert_eq!(e, fresh, "frame {frame}");
+            assert!(fresh.contains(&1), "frame {frame}: some edges");
+            for &k in f.iter().step_by(3) {
+                e[k as usize] = 0;
+            }
+        }
+        // A mask of another size is cleared whole.
+        let mut wrong = vec![1u8; 7];
+        let image = vec![0.5f32; w * h];
+        suppress_and_link(&image, &magnitude_of(&image, w, h), (w, h), (0.1, 0.2), &mut s, &mut wrong, &mut f);
+        assert!(wrong.len() == w * h && wrong.iter().all(|&x| x == 0) && f.is_empty());
     }
 
     #[test]

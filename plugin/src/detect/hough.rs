@@ -156,7 +156,8 @@ impl Hough {
             // The angle bin nearest the pixel's edge normal.
             let normal = normal_of.map(|f| (usize::from(f(k)) + THETA_STEP_DEG / 2) / THETA_STEP_DEG % THETAS);
             edges[k] = VOTED + normal.unwrap_or(0) as u8;
-            let (u, v) = ((k % w) as f32, (k / w) as f32);
+            let (u, v) = super::column_row(k, w);
+            let (u, v) = (u as f32, v as f32);
             let Some(best) = self.vote(u, v, normal, params.threshold) else { continue };
             let (c, s) = (self.cos[best], self.sin[best]);
             if let Some(seg) = self.follow(edges, w, h, (u, v), (-s, c), params) {

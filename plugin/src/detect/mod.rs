@@ -262,11 +262,10 @@ pub struct StairEdgeDetector {
     config: DetectorConfig,
     filter: canny::FilterScratch,
     holes: Vec<u8>,
-    /// Canny's input and its squared gradient magnitude, each w x h from a
-    /// 64-byte boundary ([`canny::aligned`]).
+    /// Canny's input, w x h from a 64-byte boundary ([`canny::aligned`]),
+    /// when directed voting or the stage pictures need it whole.
     derivative: Vec<f32>,
-    magnitude: Vec<f32>,
-    stack: Vec<u32>,
+    link: canny::LinkScratch,
     edges: Vec<u8>,
     found: Vec<u32>,
     hough: hough::Hough,
@@ -362,8 +361,7 @@ impl StairEdgeDetector {
             filter: canny::FilterScratch::default(),
             holes: Vec::new(),
             derivative: Vec::new(),
-            magnitude: Vec::new(),
-            stack: Vec::new(),
+            link: canny::LinkScratch::default(),
             edges: Vec::new(),
             found: Vec::new(),
             hough: hough::Hough::default(),
@@ -527,16 +525,18 @@ impl StairEdgeDetector {
     /// [`Self::prepare`]'s body, inlined into both of its builds with the filters it calls.
     #[inline(always)]
     fn prepare_pixels(&mut self, depth: &DepthImage, w: usize, h: usize) {
-        let derivative = canny::aligned(&mut self.derivative, w * h);
-        let magnitude = canny::aligned(&mut self.magnitude, w * h);
-        let out = canny::Filtered { derivative: &mut *derivative, magnitude: &mut *magnitude, holes: &mut self.holes };
-        canny::filter(depth.data(), w, h, &mut self.filter, out);
-        let (low, high) = (self.config.canny_low, self.config.canny_high);
-        let (edges, found) = (&mut self.edges, &mut self.found);
-        canny::suppress_and_link(derivative, magnitude, (w, h), (low, high), &mut self.stack, edges, found);
+        // Canny's input whole only for the normals of directed voting and for the pictures.
+        let whole = self.keep_stages || self.config.hough_window_deg < 90;
+        let derivative = whole.then(|| canny::aligned(&mut self.derivative, w * h));
+        let out = canny::Filtered { derivative, holes: &mut self.holes };
+        let thresholds = (self.config.canny_low, self.config.canny_high);
+        let mut suppression =
+            canny::Suppression::new((w, h), thresholds, &mut self.link, &mut self.edges, &mut self.found);
+        canny::filter(depth.data(), w, h, &mut self.filter, out, &mut suppression);
+        suppression.link();
         self.stages.canny_input.clear();
         if self.keep_stages {
-            self.stages.canny_input.extend_from_slice(derivative);
+            self.stages.canny_input.extend_from_slice(canny::aligned_view(&self.derivative, w * h));
             self.stages.edges.clone_from(&self.edges);
         }
         remove_boundary(&mut self.edges, &mut self.found, &self.holes, w, h, self.config.boundary_px);
@@ -810,18 +810,44 @@ fn merge_same_edges(
     std::mem::swap(edges, out);
 }
 
+/// `(k % w, k / w)`: the column and row of pixel index `k` in a w-wide
+/// image, by a product with `1 / w` (hoisted out of a loop with `w`)
+/// instead of an integer division, which takes tens of cycles on the CPUs
+/// this runs on. Exact: `(k + 0.5) / w` lies at least `0.5 / w` from a
+/// whole number, and the product's two roundings move it by less than
+/// `(k / w) 2^-52`, which is smaller for any image under `2^51` pixels.
+#[inline(always)]
+fn column_row(k: usize, w: usize) -> (usize, usize) {
+    let v = ((k as f64 + 0.5) * (1.0 / w as f64)) as usize;
+    (k - v * w, v)
+}
+
 /// Alg. 1 line 3: drops the edge pixels within `radius` of a hole in the
 /// smoothed inverse depth (`holes`, 1 where it has no value: real holes;
 /// isolated dropouts were filled) or of the image border, from the mask and
 /// from the pixel list.
+///
+/// The window is tested eight columns at a time: the rows' 8-byte words
+/// OR-ed together, then the columns past the window masked off.
+#[inline(always)]
 fn remove_boundary(edges: &mut [u8], found: &mut Vec<u32>, holes: &[u8], w: usize, h: usize, radius: usize) {
+    let side = 2 * radius + 1;
+    // The 8 bytes from `at`, zero past the end of `holes`.
+    let word = |at: usize| match holes.get(at..).and_then(|b| b.first_chunk::<8>()) {
+        Some(bytes) => u64::from_le_bytes(*bytes),
+        None => holes.get(at..).unwrap_or(&[]).iter().rev().fold(0, |word, &b| word << 8 | u64::from(b)),
+    };
     found.retain(|&k| {
         let k = k as usize;
-        let (u, v) = (k % w, k / w);
+        let (u, v) = column_row(k, w);
         let inside = u >= radius && v >= radius && u + radius < w && v + radius < h;
         let keep = inside
-            && (v - radius..=v + radius)
-                .all(|vv| holes[vv * w + u - radius..=vv * w + u + radius].iter().all(|&hole| hole == 0));
+            && (0..side).step_by(8).all(|c| {
+                let columns = (side - c).min(8);
+                let mask = if columns == 8 { u64::MAX } else { (1 << (8 * columns)) - 1 };
+                let first = (v - radius) * w + u - radius + c;
+                (0..side).fold(0, |any, r| any | word(first + r * w)) & mask == 0
+            });
         if !keep {
             edges[k] = 0;
         }
@@ -952,6 +978,59 @@ mod tests {
         assert!(detect(&DepthImage::empty(640, 480), &bad).is_err());
         let absurd = PinholeCamera { fx: 1e9, ..camera };
         assert!(detect(&DepthImage::empty(640, 480), &absurd).is_err());
+    }
+
+    #[test]
+    fn the_column_and_row_by_a_product_are_those_of_a_division() {
+        for w in [1, 2, 3, 7, 16, 100, 639, 640, 641, 1920, 4095, 65_535] {
+            let ends = [0, 1, w - 1, w, w + 1, 479 * w + w - 1, 480 * w, (1 << 24) - 1, u32::MAX as usize];
+            let mut state = w as u64;
+            for k in ends.into_iter().chain((0..10_000).map(|_| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (state >> 32) as usize
+            })) {
+                assert_eq!(column_row(k, w), (k % w, k / w), "k {k}, w {w}");
+            }
+            for v in [1, 2, 479, 480, 1 << 16] {
+                for k in [v * w - 1, v * w, v * w + 1] {
+                    assert_eq!(column_row(k, w), (k % w, k / w), "k {k}, w {w}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_boundary_test_by_words_drops_what_the_window_test_drops() {
+        // Random holes, every pixel an edge, radii below, at and above one word.
+        let mut state = 12345u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 33) as u32
+        };
+        for (w, h, radius) in [(40, 30, 2), (23, 17, 0), (23, 17, 1), (64, 20, 3), (50, 40, 4), (37, 41, 9)] {
+            let holes: Vec<u8> = (0..w * h).map(|_| u8::from(next() % 97 == 0)).collect();
+            let mut edges = vec![1u8; w * h];
+            let mut found: Vec<u32> = (0..(w * h) as u32).collect();
+            remove_boundary(&mut edges, &mut found, &holes, w, h, radius);
+            let expected: Vec<u32> = (0..w * h)
+                .filter(|&k| {
+                    let (u, v) = ((k % w) as i64, (k / w) as i64);
+                    let r = radius as i64;
+                    (-r..=r).all(|dv| {
+                        (-r..=r).all(|du| {
+                            let (uu, vv) = (u + du, v + dv);
+                            (0..w as i64).contains(&uu)
+                                && (0..h as i64).contains(&vv)
+                                && holes[(vv * w as i64 + uu) as usize] == 0
+                        })
+                    })
+                })
+                .map(|k| k as u32)
+                .collect();
+            assert_eq!(found, expected, "{w} x {h}, radius {radius}");
+            assert!(!found.is_empty() || radius > 4, "{w} x {h}, radius {radius}: some kept");
+            assert!(edges.iter().enumerate().all(|(k, &e)| (e == 1) == found.binary_search(&(k as u32)).is_ok()));
+        }
     }
 
     proptest::proptest! {
