@@ -331,13 +331,13 @@ impl<'a> Suppression<'a> {
                 let k0 = v * w + u0;
                 if u0 > 0 && u0 + BLOCK < w {
                     // Inside the border: the whole block at once.
-                    suppress_block(image, magnitude, u0, (low2, high2), &mut marks);
+                    let (strong, weakly) = suppress_block(image, magnitude, u0, (low2, high2), &mut marks);
                     self.edges[k0..k0 + BLOCK].copy_from_slice(&marks);
-                    for (j, &mark) in marks.iter().enumerate() {
-                        match mark {
-                            2 => stack.push((k0 + j) as u32),
-                            1 => weak.push((k0 + j) as u32),
-                            _ => {}
+                    // The candidates' indices from the masks' set bits, lowest first.
+                    for (list, mut mask) in [(&mut *stack, strong), (&mut *weak, weakly)] {
+                        while mask != 0 {
+                            list.push(k0 as u32 + mask.trailing_zeros());
+                            mask &= mask - 1;
                         }
                     }
                     continue;
@@ -370,19 +370,21 @@ impl<'a> Suppression<'a> {
     /// The hysteresis: weak edges survive when connected to strong ones.
     #[inline(always)]
     pub fn link(self) {
-        let Self { w, h, edges, found, scratch, .. } = self;
+        let Self { w, edges, found, scratch, .. } = self;
         let LinkScratch { stack, weak } = scratch;
+        // A candidate is never on the image's border, so its eight neighbours are
+        // at fixed offsets, row by row (a neighbour past an end would only be
+        // turned away by `get`).
+        let neighbours = [w + 1, w, w - 1, 1].map(|d| 0usize.wrapping_sub(d));
+        let neighbours = [neighbours[0], neighbours[1], neighbours[2], neighbours[3], 1, w - 1, w, w + 1];
         // Every surviving pixel passes through the stack exactly once.
         while let Some(k) = stack.pop() {
             found.push(k);
-            let (u, v) = super::column_row(k as usize, w);
-            for vv in v.saturating_sub(1)..=(v + 1).min(h - 1) {
-                for uu in u.saturating_sub(1)..=(u + 1).min(w - 1) {
-                    let n = vv * w + uu;
-                    if edges[n] == 1 {
-                        edges[n] = 2;
-                        stack.push(n as u32);
-                    }
+            for d in neighbours {
+                let n = (k as usize).wrapping_add(d);
+                if let Some(e @ 1) = edges.get_mut(n) {
+                    *e = 2;
+                    stack.push(n as u32);
                 }
             }
         }
@@ -442,7 +444,8 @@ const TAN_67_5: f32 = 2.414_213_6;
 /// Non-maximum suppression of the [`BLOCK`] pixels from column `u0` of
 /// the middle one of three `image` rows (none on its border), given their
 /// squared gradient `magnitude`: into `marks`, 2 for a strong edge (at
-/// least `high2`), 1 for a weak one (at least `low2`), else 0. The
+/// least `high2`), 1 for a weak one (at least `low2`), else 0; returned
+/// as masks too, bit j for pixel j: the strong ones and the weak ones. The
 /// per-pixel test, in one straight loop that the compiler vectorises.
 #[inline(always)]
 fn suppress_block(
@@ -451,7 +454,7 @@ fn suppress_block(
     u0: usize,
     (low2, high2): (f32, f32),
     marks: &mut [u8; BLOCK],
-) {
+) -> (u32, u32) {
     // The block's pixels and their left and right neighbours.
     fn at(x: &[f32], u0: usize) -> [&[f32]; 3] {
         [&x[u0 - 1..u0 - 1 + BLOCK], &x[u0..u0 + BLOCK], &x[u0 + 1..u0 + 1 + BLOCK]]
@@ -462,6 +465,7 @@ fn suppress_block(
     let [m_ul, m_u, m_ur] = at(m_up, u0);
     let [m_l, m, m_r] = at(m_mid, u0);
     let [m_dl, m_d, m_dr] = at(m_down, u0);
+    let mut masks = (0u32, 0u32);
     for j in 0..BLOCK {
         // `sobel`'s sums, term for term.
         let gx = (ur[j] + 2.0 * mr[j] + dr[j] - ul[j] - 2.0 * ml[j] - dl[j]) * 0.125;
@@ -478,8 +482,12 @@ fn suppress_block(
         let (a, b) = (pick(across, l, straight_a), pick(across, r, straight_b));
         let x = m[j];
         let keep = x >= low2 && x >= a && x > b;
-        marks[j] = u8::from(keep) + u8::from(keep && x >= high2);
+        let strong = keep && x >= high2;
+        marks[j] = u8::from(keep) + u8::from(strong);
+        masks.0 |= u32::from(strong) << j;
+        masks.1 |= u32::from(keep && !strong) << j;
     }
+    masks
 }
 
 /// `yes` if `condition`, else `no`: a select of two values.
@@ -696,6 +704,36 @@ mod tests {
             // With a higher strong threshold, no more than those.
             let weak_linked = run(&image, w, h, low, high);
             assert!(weak_linked.iter().zip(&expected).all(|(&x, &y)| x <= y), "{w} x {h}");
+        }
+    }
+
+    #[test]
+    fn the_hysteresis_keeps_the_candidates_eight_connected_to_a_strong_one() {
+        let mut next = uniform(13);
+        for (w, h) in [(60, 40), (33, 17)] {
+            let image: Vec<f32> = (0..w * h).map(|_| if next() < 0.02 { f32::NAN } else { next() }).collect();
+            let m = magnitude_of(&image, w, h);
+            let (low, high) = (0.1, 0.25);
+            // The candidates (all kept when every one is strong), then a flood from the strong ones.
+            let candidates = run(&image, w, h, low, low);
+            let mut expected: Vec<u8> =
+                (0..w * h).map(|k| u8::from(candidates[k] == 1 && m[k] >= high * high)).collect();
+            let mut todo: Vec<usize> = (0..w * h).filter(|&k| expected[k] == 1).collect();
+            assert!(!todo.is_empty() && todo.len() < candidates.iter().filter(|&&c| c == 1).count());
+            while let Some(k) = todo.pop() {
+                let (u, v) = ((k % w) as i64, (k / w) as i64);
+                for (du, dv) in (-1..=1).flat_map(|dv| (-1..=1).map(move |du| (du, dv))) {
+                    let (uu, vv) = (u + du, v + dv);
+                    if (0..w as i64).contains(&uu) && (0..h as i64).contains(&vv) {
+                        let n = (vv * w as i64 + uu) as usize;
+                        if candidates[n] == 1 && expected[n] == 0 {
+                            expected[n] = 1;
+                            todo.push(n);
+                        }
+                    }
+                }
+            }
+            assert_eq!(run(&image, w, h, low, high), expected, "{w} x {h}");
         }
     }
 

@@ -841,13 +841,20 @@ fn remove_boundary(edges: &mut [u8], found: &mut Vec<u32>, holes: &[u8], w: usiz
         let k = k as usize;
         let (u, v) = column_row(k, w);
         let inside = u >= radius && v >= radius && u + radius < w && v + radius < h;
+        // The window's first byte, for a pixel inside.
+        let first = if inside { (v - radius) * w + u - radius } else { 0 };
+        let any = |c: usize| (0..side).fold(0, |any, r| any | word(first + c + r * w));
         let keep = inside
-            && (0..side).step_by(8).all(|c| {
-                let columns = (side - c).min(8);
-                let mask = if columns == 8 { u64::MAX } else { (1 << (8 * columns)) - 1 };
-                let first = (v - radius) * w + u - radius + c;
-                (0..side).fold(0, |any, r| any | word(first + r * w)) & mask == 0
-            });
+            && if side < 8 {
+                // One word a row (the default radius, 2, and up to 3).
+                any(0) & ((1 << (8 * side)) - 1) == 0
+            } else {
+                (0..side).step_by(8).all(|c| {
+                    let columns = (side - c).min(8);
+                    let mask = if columns == 8 { u64::MAX } else { (1 << (8 * columns)) - 1 };
+                    any(c) & mask == 0
+                })
+            };
         if !keep {
             edges[k] = 0;
         }
