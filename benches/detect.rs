@@ -1,9 +1,15 @@
 #![allow(missing_docs)]
 //! Detector speed (issue 3): Algorithm 1 on simulated 640 x 480 Kinect frames
-//! of the paper trial Building 1 Front, one thread, cycling over 60 frames of
-//! the sweep (with and without stairs in view).
+//! of the paper trial Building 1 Front, one thread, over 60 frames of the
+//! sweep (with and without stairs in view). Two figures: the mean time per
+//! frame (cycling over the frames), and the median frame's time (each
+//! sample times every frame of the sweep once and gives their median), the
+//! statistic of the 1 ms target and of `stairway detect --bench`: with each
+//! frame read cold from memory, and just written (copied into place before
+//! it is timed), as a live pipeline hands it over.
 
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use stairway::sim::{SimConfig, SimScratch, Simulation};
@@ -30,6 +36,34 @@ fn detect(c: &mut Criterion) {
             detector.detect(&frames[k].depth, &camera, Some(ups[k])).ok().flatten().map(|o| o.lines.len())
         })
     });
+    // Each frame as it lies in memory (read cold), or just copied into place untimed, as a
+    // camera driver or a decoder leaves the frame it hands over (read from the cache).
+    let mut times = Vec::with_capacity(frames.len());
+    let mut fresh = frames[0].depth.clone();
+    for (name, copied) in [("median frame", false), ("median frame, just written", true)] {
+        c.bench_function(&format!("detector 640x480 (Alg. 1), building1-front sweep, {name}"), |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    times.clear();
+                    for (frame, up) in frames.iter().zip(&ups) {
+                        let depth = if copied {
+                            fresh.clone_from(&frame.depth);
+                            &fresh
+                        } else {
+                            &frame.depth
+                        };
+                        let started = Instant::now();
+                        std::hint::black_box(detector.detect(depth, &camera, Some(*up)).ok().flatten());
+                        times.push(started.elapsed());
+                    }
+                    times.sort();
+                    total += times[times.len() / 2];
+                }
+                total
+            })
+        });
+    }
 }
 
 criterion_group!(benches, detect);
