@@ -3,7 +3,9 @@
 //!
 //! Written for speed: the filters run in one pass over the rows
 //! ([`filter`]), each row's intermediate results kept in rings of a few
-//! rows that stay in cache; every per-pixel loop is a straight loop over a
+//! rows that stay in cache, and the suppression takes each row as soon as
+//! it is complete ([`Suppression`], a [`RowSink`]); the hysteresis touches
+//! only the candidates; every per-pixel loop is a straight loop over a
 //! row that the compiler vectorises; no-data travels as NaN (which fails
 //! every comparison, so it is never an edge); magnitudes stay squared; and
 //! the gradient direction is computed only at the few pixels above the low
