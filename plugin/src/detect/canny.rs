@@ -377,8 +377,9 @@ impl<'a> Suppression<'a> {
         // A candidate is never on the image's border, so its eight neighbours are
         // at fixed offsets, row by row (a neighbour past an end would only be
         // turned away by `get`).
-        let neighbours = [w + 1, w, w - 1, 1].map(|d| 0usize.wrapping_sub(d));
-        let neighbours = [neighbours[0], neighbours[1], neighbours[2], neighbours[3], 1, w - 1, w, w + 1];
+        let below = [1, w.wrapping_sub(1), w, w.wrapping_add(1)];
+        let above = below.map(|d| 0usize.wrapping_sub(d));
+        let neighbours = [above[3], above[2], above[1], above[0], below[0], below[1], below[2], below[3]];
         // Every surviving pixel passes through the stack exactly once.
         while let Some(k) = stack.pop() {
             found.push(k);
