@@ -85,11 +85,14 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
     let ring_m = aligned(ring_m, 4 * w);
     let inverse = |z: f32| if is_valid(z) { 1.0 / z } else { f32::NAN };
     let row = |k: usize| k * w..(k + 1) * w;
-    // Row k of a ring of four, and rows v - 1, v and v + 1.
-    let slot = |k: usize| row(k % 4);
-    fn three(ring: &[f32], w: usize, v: usize) -> [&[f32]; 3] {
-        [v - 1, v, v + 1].map(|k| &ring[k % 4 * w..(k % 4 + 1) * w])
+    // Row k of a ring of four w-wide rows, and rows v - 1, v and v + 1 of one.
+    fn ring_row(w: usize, k: usize) -> std::ops::Range<usize> {
+        k % 4 * w..(k % 4 + 1) * w
     }
+    fn three(ring: &[f32], w: usize, v: usize) -> [&[f32]; 3] {
+        [v - 1, v, v + 1].map(|k| &ring[ring_row(w, k)])
+    }
+    let slot = |k: usize| ring_row(w, k);
     ring_d[slot(0)].fill(f32::NAN);
     ring_m[slot(0)].fill(0.0);
     if let Some(whole) = derivative.as_deref_mut() {

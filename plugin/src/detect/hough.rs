@@ -45,7 +45,7 @@ const THETA_STEP_DEG: usize = 1;
 /// Angle bins over `[0, 180)` deg.
 const THETAS: usize = 180 / THETA_STEP_DEG;
 /// 1 in the fixed point of the votes' rho: 14 bits of fraction, so that
-/// `u cos + v sin + w` fits an i32 for images up to [`MAX_SIDE`] px, and
+/// `u cos + v sin` fits an i32 for images up to [`MAX_SIDE`] px, and
 /// is off from the float by at most 0.1 px for a 1,280 x 960 image.
 const ONE: i32 = 1 << 14;
 const SHIFT: u32 = 14;
@@ -75,7 +75,6 @@ pub struct Hough {
     bins: Vec<u32>,
     votes: Vec<u8>,
     window: usize,
-    offset: f32,
     points: Vec<u32>,
     found: Vec<(f32, f32)>,
     found_before: Vec<(f32, f32)>,
@@ -129,13 +128,10 @@ impl Hough {
             self.cos_fixed = self.cos.iter().chain(&self.cos).map(fixed).collect();
             self.sin_fixed = self.sin.iter().chain(&self.sin).map(fixed).collect();
         }
-        // rho = u cos + v sin lies in (-w, diagonal) for theta in [0, 180).
-        let offset = w as f32;
         if (w, h) != self.size || self.base.len() != 2 * THETAS {
             self.size = (w, h);
             self.layout(w, h);
         }
-        self.offset = offset;
         self.window = THETAS / 2;
         let normal_of = normals.filter(|n| n.1 < 90).map(|(normal_of, window_deg)| {
             self.window = (window_deg as usize).div_ceil(THETA_STEP_DEG);
@@ -172,12 +168,11 @@ impl Hough {
     /// half the bins of rows all as long as the widest, and half the cache
     /// lines that the votes touch.
     fn layout(&mut self, w: usize, h: usize) {
-        let shift = w as i32 * ONE + ONE / 2;
         let (x, y) = (w as i32 - 1, h as i32 - 1);
         let mut start = 0u32;
         let mut base = Vec::with_capacity(THETAS);
         for (&c, &s) in self.cos_fixed[..THETAS].iter().zip(&self.sin_fixed[..THETAS]) {
-            let bins = [(0, 0), (x, 0), (0, y), (x, y)].map(|(u, v)| (u * c + v * s + shift) >> SHIFT);
+            let bins = [(0, 0), (x, 0), (0, y), (x, y)].map(|(u, v)| rho_bin(u, v, c, s));
             let (lo, hi) = (bins.iter().min().copied().unwrap_or(0), bins.iter().max().copied().unwrap_or(0));
             base.push(start.wrapping_sub(lo as u32));
             start += (hi - lo + 1) as u32;
@@ -198,14 +193,12 @@ impl Hough {
             None => (0, THETAS),
         };
         let bins = &mut self.bins[..THETAS];
-        // rho + offset + 0.5 in fixed point, floored by the shift (it is never negative).
         let (u, v) = (u as i32, v as i32);
-        let shift = self.offset as i32 * ONE + ONE / 2;
         // The window's angles as one run of the tables' two turns.
         let run = first..first + count;
         let (cos, sin, base) = (&self.cos_fixed[run.clone()], &self.sin_fixed[run.clone()], &self.base[run]);
         for (((b, &c), &s), &row) in bins.iter_mut().zip(cos).zip(sin).zip(base) {
-            *b = row.wrapping_add(((u * c + v * s + shift) >> SHIFT) as u32);
+            *b = row.wrapping_add(rho_bin(u, v, c, s) as u32);
         }
         (first, count)
     }
@@ -366,6 +359,15 @@ fn walk(
             t0 += STEPS as f32;
         }
     }
+}
+
+/// The rho bin of pixel `(u, v)` at the angle of the fixed-point `cos`
+/// and `sin`: `u cos + v sin` rounded, halves up (the shift floors, as it
+/// is arithmetic). Its row of the accumulator is offset by the row's lowest
+/// bin ([`Hough::layout`]).
+#[inline(always)]
+fn rho_bin(u: i32, v: i32, cos: i32, sin: i32) -> i32 {
+    (u * cos + v * sin + ONE / 2) >> SHIFT
 }
 
 /// Steps of a walk taken at once.

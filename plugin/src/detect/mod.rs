@@ -844,17 +844,8 @@ fn remove_boundary(edges: &mut [u8], found: &mut Vec<u32>, holes: &[u8], w: usiz
         // The window's first byte, for a pixel inside.
         let first = if inside { (v - radius) * w + u - radius } else { 0 };
         let any = |c: usize| (0..side).fold(0, |any, r| any | word(first + c + r * w));
-        let keep = inside
-            && if side < 8 {
-                // One word a row (the default radius, 2, and up to 3).
-                any(0) & ((1 << (8 * side)) - 1) == 0
-            } else {
-                (0..side).step_by(8).all(|c| {
-                    let columns = (side - c).min(8);
-                    let mask = if columns == 8 { u64::MAX } else { (1 << (8 * columns)) - 1 };
-                    any(c) & mask == 0
-                })
-            };
+        // Eight columns a turn (one for radii up to 3), the bytes past the window masked off.
+        let keep = inside && (0..side).step_by(8).all(|c| any(c) & (u64::MAX >> (64 - 8 * (side - c).min(8))) == 0);
         if !keep {
             edges[k] = 0;
         }
