@@ -20,14 +20,17 @@ pub const SMOOTH5: [f32; 5] = [0.0625, 0.25, 0.375, 0.25, 0.0625];
 const R: usize = 2;
 
 /// Ring buffers of [`filter`]: five rows of the horizontal smoothing pass
-/// (weighted values and weights), three of the smoothed image, four of the
-/// derivative and of its gradient magnitude.
+/// (weighted values and the valid pixels' weights), three of the smoothed
+/// image, four of the derivative and of its gradient magnitude; and one row
+/// of each of the source's values and validity and of the windows' weights.
 #[derive(Debug, Default)]
 pub struct FilterScratch {
     numerator: Vec<f32>,
-    weight: Vec<f32>,
+    count: Vec<u16>,
     smooth: Vec<f32>,
     row_value: Vec<f32>,
+    valid: Vec<u16>,
+    total: Vec<u16>,
     derivative: Vec<f32>,
     magnitude: Vec<f32>,
 }
@@ -53,8 +56,8 @@ pub struct Filtered<'a> {
 ///    holes;
 /// 3. the central vertical difference `(f[v+1] - f[v-1]) / 2` (NaN on the
 ///    first and last rows);
-/// 4. the Sobel gradient of that, / 8, squared (0 on the border and where
-///    any input is NaN).
+/// 4. the Sobel sums of that squared (the squared gradient times 64; 0 on
+///    the border and where any input is NaN).
 ///
 /// Each row `v` in `1..h - 1` goes to `rows` ([`RowSink::row`]) as soon
 /// as it is complete, in order, with the rows above and below it
@@ -76,18 +79,29 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
         holes.fill(1);
         return;
     }
-    let FilterScratch { numerator, weight, smooth, row_value, derivative: ring_d, magnitude: ring_m } = scratch;
+    let FilterScratch { numerator, count, smooth, row_value, valid, total, derivative: ring_d, magnitude: ring_m } =
+        scratch;
     let numerator = aligned(numerator, 5 * w);
-    let weight = aligned(weight, 5 * w);
+    let count = aligned(count, 5 * w);
     let smooth = aligned(smooth, 3 * w);
-    let row_value = aligned(row_value, w);
-    let ring_d = aligned(ring_d, 4 * w);
-    let ring_m = aligned(ring_m, 4 * w);
+    let row_value = aligned(row_value, w + 2 * PAD);
+    let valid = aligned(valid, w + 2 * PAD);
+    let total = aligned(total, w);
+    let ring_d = aligned(ring_d, 4 * w + 2 * PAD);
+    let ring_m = aligned(ring_m, 4 * w + 2 * PAD);
     let inverse = |z: f32| if is_valid(z) { 1.0 / z } else { f32::NAN };
     let row = |k: usize| k * w..(k + 1) * w;
     // Row k of a ring of four w-wide rows, and rows v - 1, v and v + 1 of one.
+    // The rings are padded (PAD) at both ends, so that a row with a column
+    // either side of it (`wide`) is in the buffer.
     fn ring_row(w: usize, k: usize) -> std::ops::Range<usize> {
-        k % 4 * w..(k % 4 + 1) * w
+        PAD + k % 4 * w..PAD + (k % 4 + 1) * w
+    }
+    fn wide(ring: &[f32], w: usize, v: usize) -> [&[f32]; 3] {
+        [v - 1, v, v + 1].map(|k| {
+            let row = ring_row(w, k);
+            &ring[row.start - 1..row.end + 1]
+        })
     }
     fn three(ring: &[f32], w: usize, v: usize) -> [&[f32]; 3] {
         [v - 1, v, v + 1].map(|k| &ring[ring_row(w, k)])
@@ -102,20 +116,23 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
         let smoothed = row(s % 3);
         if s < R || s >= h - R {
             smooth[smoothed.clone()].fill(f32::NAN);
+            holes[row(s)].fill(1);
         } else {
             // The horizontal pass runs R rows ahead of the smoothed row.
             let first = if s == R { 0 } else { s + R };
             for r in first..=s + R {
                 let ring = row(r % 5);
-                let (num, den) = (&mut numerator[ring.clone()], &mut weight[ring]);
-                horizontal_row(&depth[row(r)], inverse, (num, den), row_value);
+                let (num, counts) = (&mut numerator[ring.clone()], &mut count[ring]);
+                horizontal_row(&depth[row(r)], inverse, (num, counts), (row_value, valid));
             }
             let nums: [&[f32]; 5] = std::array::from_fn(|t| &numerator[row((s + t - R) % 5)]);
-            let dens: [&[f32]; 5] = std::array::from_fn(|t| &weight[row((s + t - R) % 5)]);
-            vertical_row(nums, dens, &mut smooth[smoothed.clone()]);
-        }
-        for (hole, x) in holes[row(s)].iter_mut().zip(&smooth[smoothed.clone()]) {
-            *hole = u8::from(x.is_nan());
+            let counts: [&[u16]; 5] = std::array::from_fn(|t| &count[row((s + t - R) % 5)]);
+            sum_counts(counts, total);
+            vertical_row(nums, total, &mut smooth[smoothed.clone()]);
+            // A hole where the smoothed value is NaN: with less than half the weight.
+            for (hole, &n) in holes[row(s)].iter_mut().zip(total.iter()) {
+                *hole = u8::from(n < 128);
+            }
         }
         if s < 2 {
             continue;
@@ -127,7 +144,7 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
             whole[row(d)].copy_from_slice(&ring_d[slot(d)]);
         }
         if d >= 2 {
-            magnitude_row(three(ring_d, w, d - 1), &mut ring_m[slot(d - 1)]);
+            magnitude_row(wide(ring_d, w, d - 1), &mut ring_m[slot(d - 1)]);
             if d >= 3 {
                 rows.row(d - 2, three(ring_d, w, d - 2), three(ring_m, w, d - 2));
             }
@@ -138,7 +155,7 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
     if let Some(whole) = derivative {
         whole[row(h - 1)].fill(f32::NAN);
     }
-    magnitude_row(three(ring_d, w, h - 2), &mut ring_m[slot(h - 2)]);
+    magnitude_row(wide(ring_d, w, h - 2), &mut ring_m[slot(h - 2)]);
     rows.row(h - 3, three(ring_d, w, h - 3), three(ring_m, w, h - 3));
     ring_m[slot(h - 1)].fill(0.0);
     rows.row(h - 2, three(ring_d, w, h - 2), three(ring_m, w, h - 2));
@@ -155,70 +172,104 @@ pub trait RowSink {
 /// cache line, and an AVX-512 vector), so that the rows of a w-wide ring
 /// are aligned when w is a multiple of 16 and vector loads do not straddle
 /// two lines. Their values are left as they were (any, the first time).
-pub fn aligned(buffer: &mut Vec<f32>, n: usize) -> &mut [f32] {
-    buffer.resize(n + LANES, 0.0);
+pub fn aligned<T: Copy + Default>(buffer: &mut Vec<T>, n: usize) -> &mut [T] {
+    buffer.resize(n + lanes::<T>(), T::default());
     let offset = line_offset(buffer);
     &mut buffer[offset..offset + n]
 }
 
 /// The slice [`aligned`] gave out of `buffer` (not resized since), read only.
-pub fn aligned_view(buffer: &[f32], n: usize) -> &[f32] {
+pub fn aligned_view<T>(buffer: &[T], n: usize) -> &[T] {
     let offset = line_offset(buffer);
     buffer.get(offset..offset + n).unwrap_or(&[])
 }
 
-/// Floats per 64-byte line.
-const LANES: usize = 16;
+/// Values of `T` per 64-byte line.
+const fn lanes<T>() -> usize {
+    64 / std::mem::size_of::<T>()
+}
 
-/// Where in `buffer` the first 64-byte boundary is, in floats.
-fn line_offset(buffer: &[f32]) -> usize {
-    buffer.as_ptr().align_offset(64).min(LANES)
+/// Where in `buffer` the first 64-byte boundary is, in values.
+fn line_offset<T>(buffer: &[T]) -> usize {
+    buffer.as_ptr().align_offset(64).min(lanes::<T>())
 }
 
 /// The horizontal pass of the normalised convolution over one source row:
 /// `map`ped values (NaN = invalid, every valid one positive, as inverse
-/// depth is) convolved into `num`, their validity into `den`; the R columns
-/// at each end get 0.
+/// depth is) convolved into `num`, and the valid pixels' weights into
+/// `count`, in sixteenths (the kernel's weights times 16: 1, 4, 6, 4, 1,
+/// so that a sum is a small integer and the weights cost integer adds of
+/// twice as many lanes as the floats); the R columns at each end get 0.
+/// `row_value` and `valid` are the row's scratch, `src.len() + 2 PAD` long.
 #[inline(always)]
-fn horizontal_row(src: &[f32], map: impl Fn(f32) -> f32, (num, den): (&mut [f32], &mut [f32]), row_value: &mut [f32]) {
+fn horizontal_row(
+    src: &[f32],
+    map: impl Fn(f32) -> f32,
+    (num, count): (&mut [f32], &mut [u16]),
+    (row_value, valid): (&mut [f32], &mut [u16]),
+) {
     let w = src.len();
-    let n = w - 2 * R;
-    num[..R].fill(0.0);
-    num[w - R..].fill(0.0);
-    den[..R].fill(0.0);
-    den[w - R..].fill(0.0);
-    // Value-or-zero first (one select per pixel), then the two convolutions from those
-    // values alone: as a valid value is positive, it is valid exactly where it is above 0,
-    // so the weights need no second row to load.
-    for (x, a) in src.iter().zip(row_value.iter_mut()) {
+    // Value-or-zero first (one select per pixel), and whether it is valid:
+    // as a valid value is positive, exactly where it is above 0. Into rows
+    // padded with zeros, so that the sums below run over the whole row
+    // (with no scalar tail) and only its R columns at each end are set again.
+    row_value[..PAD].fill(0.0);
+    row_value[PAD + w..].fill(0.0);
+    valid[..PAD].fill(0);
+    valid[PAD + w..].fill(0);
+    let (values, valids) = (&mut row_value[PAD..PAD + w], &mut valid[PAD..PAD + w]);
+    for ((x, a), ok) in src.iter().zip(values).zip(valids) {
         let x = map(*x);
         *a = if x.is_nan() { 0.0 } else { x };
+        *ok = u16::from(*a > 0.0);
     }
-    let rv = &row_value[..w];
-    let vt: [&[f32]; 5] = std::array::from_fn(|t| &rv[t..t + n]);
-    for (i, (a, b)) in num[R..w - R].iter_mut().zip(&mut den[R..w - R]).enumerate() {
-        let (mut acc, mut wsum) = (0.0, 0.0);
-        for t in 0..5 {
-            let x = vt[t][i];
-            acc += SMOOTH5[t] * x;
-            wsum += if x > 0.0 { SMOOTH5[t] } else { 0.0 };
-        }
-        *a = acc;
-        *b = wsum;
+    // The padded row's views: the window of column i starts at i - R. The
+    // sums from the first product, not from 0: the same bits, as every term is at least +0.
+    let [a, b, c, d, e]: [&[f32]; 5] = std::array::from_fn(|t| &row_value[PAD - R + t..PAD - R + t + w]);
+    for (o, ((((&a, &b), &c), &d), &e)) in num.iter_mut().zip(a.iter().zip(b).zip(c).zip(d).zip(e)) {
+        *o = SMOOTH5[0] * a + SMOOTH5[1] * b + SMOOTH5[2] * c + SMOOTH5[3] * d + SMOOTH5[4] * e;
+    }
+    let views: [&[u16]; 5] = std::array::from_fn(|t| &valid[PAD - R + t..PAD - R + t + w]);
+    sum_counts(views, count);
+    num[..R].fill(0.0);
+    num[w - R..].fill(0.0);
+    count[..R].fill(0);
+    count[w - R..].fill(0);
+}
+
+/// Padding of [`horizontal_row`]'s scratch rows at each end: more than
+/// R, and a multiple of 16, which keeps a row of floats on a 64-byte line.
+const PAD: usize = 16;
+
+/// The kernel's weights times 16, whose sums [`horizontal_row`] and
+/// [`sum_counts`] count in.
+const SMOOTH5_16: [u16; 5] = [1, 4, 6, 4, 1];
+
+/// The kernel's weighted sums, in sixteenths, of five rows of counts (the
+/// rows of a window, or its columns as shifted views of one row): from
+/// validities (0 or 1), a window row's weight in sixteenths
+/// ([`horizontal_row`]); from those, a window's weight in 256ths, at most
+/// 256 (all valid).
+#[inline(always)]
+fn sum_counts([a, b, c, d, e]: [&[u16]; 5], out: &mut [u16]) {
+    for (n, ((((&a, &b), &c), &d), &e)) in out.iter_mut().zip(a.iter().zip(b).zip(c).zip(d).zip(e)) {
+        *n = SMOOTH5_16[0] * a + SMOOTH5_16[1] * b + SMOOTH5_16[2] * c + SMOOTH5_16[3] * d + SMOOTH5_16[4] * e;
     }
 }
 
-/// The vertical pass over five rows of the horizontal one: the weighted
-/// mean, or NaN with less than half the weight.
+/// The vertical pass over five rows of the horizontal one, given the
+/// windows' weights in 256ths (`total`, [`sum_counts`]): the weighted
+/// mean, or NaN with less than half the weight. The same bits as sums of
+/// the weights in floats, which are exact: multiples of 1/256 up to 1. The
+/// sums from the first product, not from 0, which gives the same bits, as
+/// every term is at least +0.
 #[inline(always)]
-fn vertical_row(nums: [&[f32]; 5], dens: [&[f32]; 5], out: &mut [f32]) {
-    for (i, o) in out.iter_mut().enumerate() {
-        let (mut acc, mut wsum) = (0.0, 0.0);
-        for t in 0..5 {
-            acc += SMOOTH5[t] * nums[t][i];
-            wsum += SMOOTH5[t] * dens[t][i];
-        }
-        *o = if wsum >= 0.5 { acc / wsum } else { f32::NAN };
+fn vertical_row(nums: [&[f32]; 5], total: &[u16], out: &mut [f32]) {
+    let [a, b, c, d, e] = nums;
+    let columns = a.iter().zip(b).zip(c).zip(d).zip(e).zip(total);
+    for (o, (((((&a, &b), &c), &d), &e), &n)) in out.iter_mut().zip(columns) {
+        let acc = SMOOTH5[0] * a + SMOOTH5[1] * b + SMOOTH5[2] * c + SMOOTH5[3] * d + SMOOTH5[4] * e;
+        *o = if n >= 128 { acc / (f32::from(n) * (1.0 / 256.0)) } else { f32::NAN };
     }
 }
 
@@ -230,25 +281,27 @@ fn derivative_row(up: &[f32], down: &[f32], out: &mut [f32]) {
     }
 }
 
-/// The squared Sobel magnitude / 64 of the middle row of `rows` (three rows
-/// of `out`'s width), 0 at both ends and where any input is NaN.
+/// The squared Sobel magnitude of the middle row of `rows` (of the sums:
+/// the gradient's times 64, without two multiplications a pixel), 0 at both
+/// ends and where any input is NaN. Each row is `out`'s width plus a
+/// column before and after it (whatever they hold), so that the loop runs
+/// over the whole row, with no scalar tail, and only its ends are set again.
 #[inline(always)]
 fn magnitude_row([up, mid, down]: [&[f32]; 3], out: &mut [f32]) {
     let w = out.len();
-    let n = w - 2;
-    // Nine shifted views of length n, so that the loop has no bounds checks.
-    let [u0, u1, u2] = [&up[..n], &up[1..n + 1], &up[2..n + 2]];
-    let [m0, m2] = [&mid[..n], &mid[2..n + 2]];
-    let [d0, d1, d2] = [&down[..n], &down[1..n + 1], &down[2..n + 2]];
-    out[0] = 0.0;
-    out[w - 1] = 0.0;
-    for (i, m) in out[1..n + 1].iter_mut().enumerate() {
-        let gx = (u2[i] + 2.0 * m2[i] + d2[i] - u0[i] - 2.0 * m0[i] - d0[i]) * 0.125;
-        let gy = (d0[i] + 2.0 * d1[i] + d2[i] - u0[i] - 2.0 * u1[i] - u2[i]) * 0.125;
+    // Nine shifted views of length w, so that the loop has no bounds checks.
+    let [u0, u1, u2] = [&up[..w], &up[1..w + 1], &up[2..w + 2]];
+    let [m0, m2] = [&mid[..w], &mid[2..w + 2]];
+    let [d0, d1, d2] = [&down[..w], &down[1..w + 1], &down[2..w + 2]];
+    for (i, m) in out.iter_mut().enumerate() {
+        let gx = u2[i] + 2.0 * m2[i] + d2[i] - u0[i] - 2.0 * m0[i] - d0[i];
+        let gy = d0[i] + 2.0 * d1[i] + d2[i] - u0[i] - 2.0 * u1[i] - u2[i];
         let g2 = gx * gx + gy * gy;
         // NaN (no data) becomes 0: never an edge.
-        *m = if g2 >= 0.0 { g2 } else { 0.0 };
+        *m = g2.max(0.0);
     }
+    out[0] = 0.0;
+    out[w - 1] = 0.0;
 }
 
 /// Scratch of [`Suppression`]: the strong candidates still to link, and
@@ -275,7 +328,7 @@ pub struct Suppression<'a> {
 
 impl<'a> Suppression<'a> {
     /// A suppression over a w x h image with the hysteresis thresholds `low`
-    /// and `high`, in the units of [`filter`]'s gradient (Sobel / 8, image
+    /// and `high`, in the units of the gradient (the Sobel sums / 8, image
     /// units per pixel).
     ///
     /// `edges` and `found` come in as the last suppression left them, or
@@ -304,7 +357,10 @@ impl<'a> Suppression<'a> {
         found.clear();
         scratch.stack.clear();
         scratch.weak.clear();
-        Self { w, h, low2: low * low, high2: high * high, edges, found, scratch }
+        // In the squared Sobel sums' units: the gradient's times 64, a power
+        // of two, which changes no comparison.
+        let squared = |g: f32| (8.0 * g) * (8.0 * g);
+        Self { w, h, low2: squared(low), high2: squared(high), edges, found, scratch }
     }
 
     /// Suppresses row `v` (in `1..h - 1`) given `image`'s rows `v - 1`, `v`
@@ -474,8 +530,8 @@ fn suppress_block(
     let mut masks = (0u32, 0u32);
     for j in 0..BLOCK {
         // `sobel`'s sums, term for term.
-        let gx = (ur[j] + 2.0 * mr[j] + dr[j] - ul[j] - 2.0 * ml[j] - dl[j]) * 0.125;
-        let gy = (dl[j] + 2.0 * dc[j] + dr[j] - ul[j] - 2.0 * uc[j] - ur[j]) * 0.125;
+        let gx = ur[j] + 2.0 * mr[j] + dr[j] - ul[j] - 2.0 * ml[j] - dl[j];
+        let gy = dl[j] + 2.0 * dc[j] + dr[j] - ul[j] - 2.0 * uc[j] - ur[j];
         // `direction`'s choice, as selects of values all loaded.
         let (ax, ay) = (gx.abs(), gy.abs());
         let (across, down, falling) = (ay <= TAN_22_5 * ax, ay >= TAN_67_5 * ax, (gx > 0.0) == (gy > 0.0));
@@ -532,11 +588,11 @@ pub fn normal_at(image: &[f32], w: usize, k: usize) -> u8 {
     normal_degrees(gx, gy)
 }
 
-/// Sobel gradient / 8 at column `u` of the row `mid`, with the rows above and below.
+/// The Sobel sums (the gradient times 8) at column `u` of the row `mid`, with the rows above and below.
 #[inline(always)]
 fn sobel(up: &[f32], mid: &[f32], down: &[f32], u: usize) -> (f32, f32) {
-    let gx = (up[u + 1] + 2.0 * mid[u + 1] + down[u + 1] - up[u - 1] - 2.0 * mid[u - 1] - down[u - 1]) * 0.125;
-    let gy = (down[u - 1] + 2.0 * down[u] + down[u + 1] - up[u - 1] - 2.0 * up[u] - up[u + 1]) * 0.125;
+    let gx = up[u + 1] + 2.0 * mid[u + 1] + down[u + 1] - up[u - 1] - 2.0 * mid[u - 1] - down[u - 1];
+    let gy = down[u - 1] + 2.0 * down[u] + down[u + 1] - up[u - 1] - 2.0 * up[u] - up[u + 1];
     (gx, gy)
 }
 
@@ -561,8 +617,11 @@ mod tests {
     /// The squared Sobel magnitude of a whole image, 0 on its border.
     fn magnitude_of(image: &[f32], w: usize, h: usize) -> Vec<f32> {
         let mut m = vec![0.0; w * h];
+        // The image with a value before and after it, so that each row has a column either side.
+        let padded: Vec<f32> = [0.0].iter().chain(image).chain(&[0.0]).copied().collect();
         for v in 1..h - 1 {
-            magnitude_row(rows(image, w, v), &mut m[v * w..(v + 1) * w]);
+            let wide = [v - 1, v, v + 1].map(|r| &padded[r * w..(r + 1) * w + 2]);
+            magnitude_row(wide, &mut m[v * w..(v + 1) * w]);
         }
         m
     }
@@ -592,19 +651,35 @@ mod tests {
         e
     }
 
-    /// The normalised convolution of a whole image (NaN = invalid), by whole-image passes.
+    /// The normalised convolution of a whole image (NaN = invalid, every
+    /// valid value positive), pixel by pixel in floats: the horizontal sums
+    /// of values and of valid weights, then their vertical sums, each from 0
+    /// and in the kernel's order, and the weighted mean where the weight is
+    /// at least half.
     fn smooth_with_holes(input: &[f32], w: usize, h: usize) -> Vec<f32> {
-        let (mut num, mut den) = (vec![0.0; w * h], vec![0.0; w * h]);
-        let mut rv = vec![0.0; w];
+        let (mut num, mut den) = (vec![0.0f32; w * h], vec![0.0f32; w * h]);
         for v in 0..h {
-            let row = v * w..(v + 1) * w;
-            horizontal_row(&input[row.clone()], |x| x, (&mut num[row.clone()], &mut den[row]), &mut rv);
+            for u in R..w - R {
+                let (mut acc, mut wsum) = (0.0, 0.0);
+                for t in 0..5 {
+                    let x = input[v * w + u + t - R];
+                    let x = if x.is_nan() { 0.0 } else { x };
+                    acc += SMOOTH5[t] * x;
+                    wsum += if x > 0.0 { SMOOTH5[t] } else { 0.0 };
+                }
+                (num[v * w + u], den[v * w + u]) = (acc, wsum);
+            }
         }
         let mut out = vec![f32::NAN; w * h];
         for v in R..h - R {
-            let nums: [&[f32]; 5] = std::array::from_fn(|t| &num[(v + t - R) * w..(v + t - R + 1) * w]);
-            let dens: [&[f32]; 5] = std::array::from_fn(|t| &den[(v + t - R) * w..(v + t - R + 1) * w]);
-            vertical_row(nums, dens, &mut out[v * w..(v + 1) * w]);
+            for u in 0..w {
+                let (mut acc, mut wsum) = (0.0, 0.0);
+                for t in 0..5 {
+                    acc += SMOOTH5[t] * num[(v + t - R) * w + u];
+                    wsum += SMOOTH5[t] * den[(v + t - R) * w + u];
+                }
+                out[v * w + u] = if wsum >= 0.5 { acc / wsum } else { f32::NAN };
+            }
         }
         out
     }
@@ -699,7 +774,7 @@ mod tests {
                         Direction::Falling => (k - w - 1, k + w + 1),
                         Direction::Rising => (k - w + 1, k + w - 1),
                     };
-                    expected[k] = u8::from(m[k] >= low * low && m[k] >= m[a] && m[k] > m[b]);
+                    expected[k] = u8::from(m[k] >= 64.0 * low * low && m[k] >= m[a] && m[k] > m[b]);
                 }
             }
             // Every candidate strong: the hysteresis then keeps them all.
@@ -723,7 +798,7 @@ mod tests {
             // The candidates (all kept when every one is strong), then a flood from the strong ones.
             let candidates = run(&image, w, h, low, low);
             let mut expected: Vec<u8> =
-                (0..w * h).map(|k| u8::from(candidates[k] == 1 && m[k] >= high * high)).collect();
+                (0..w * h).map(|k| u8::from(candidates[k] == 1 && m[k] >= 64.0 * high * high)).collect();
             let mut todo: Vec<usize> = (0..w * h).filter(|&k| expected[k] == 1).collect();
             assert!(!todo.is_empty() && todo.len() < candidates.iter().filter(|&&c| c == 1).count());
             while let Some(k) = todo.pop() {
