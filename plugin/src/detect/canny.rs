@@ -12,8 +12,6 @@
 //! threshold, by comparing `|gy|` with `tan(22.5 deg) |gx|` instead of
 //! calling `atan2`.
 
-use crate::depth::is_valid;
-
 /// The 5-tap binomial kernel (a Gaussian of sigma about 1 px).
 pub const SMOOTH5: [f32; 5] = [0.0625, 0.25, 0.375, 0.25, 0.0625];
 /// The smoothing kernel's radius \[px\].
@@ -89,7 +87,6 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
     let total = aligned(total, w);
     let ring_d = aligned(ring_d, 4 * w + 2 * PAD);
     let ring_m = aligned(ring_m, 4 * w + 2 * PAD);
-    let inverse = |z: f32| if is_valid(z) { 1.0 / z } else { f32::NAN };
     let row = |k: usize| k * w..(k + 1) * w;
     // Row k of a ring of four w-wide rows, and rows v - 1, v and v + 1 of one.
     // The rings are padded (PAD) at both ends, so that a row with a column
@@ -123,7 +120,7 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
             for r in first..=s + R {
                 let ring = row(r % 5);
                 let (num, counts) = (&mut numerator[ring.clone()], &mut count[ring]);
-                horizontal_row(&depth[row(r)], inverse, (num, counts), (row_value, valid));
+                horizontal_row(&depth[row(r)], (num, counts), (row_value, valid));
             }
             let nums: [&[f32]; 5] = std::array::from_fn(|t| &numerator[row((s + t - R) % 5)]);
             let counts: [&[u16]; 5] = std::array::from_fn(|t| &count[row((s + t - R) % 5)]);
@@ -194,34 +191,29 @@ fn line_offset<T>(buffer: &[T]) -> usize {
     buffer.as_ptr().align_offset(64).min(lanes::<T>())
 }
 
-/// The horizontal pass of the normalised convolution over one source row:
-/// `map`ped values (NaN = invalid, every valid one positive, as inverse
-/// depth is) convolved into `num`, and the valid pixels' weights into
+/// The horizontal pass of the normalised convolution over one row of depth
+/// \[m\]: its inverse depth (0 where it has no reading) convolved into
+/// `num`, and the valid pixels' weights into
 /// `count`, in sixteenths (the kernel's weights times 16: 1, 4, 6, 4, 1,
 /// so that a sum is a small integer and the weights cost integer adds of
 /// twice as many lanes as the floats); the R columns at each end get 0.
 /// `row_value` and `valid` are the row's scratch, `src.len() + 2 PAD` long.
 #[inline(always)]
-fn horizontal_row(
-    src: &[f32],
-    map: impl Fn(f32) -> f32,
-    (num, count): (&mut [f32], &mut [u16]),
-    (row_value, valid): (&mut [f32], &mut [u16]),
-) {
+fn horizontal_row(src: &[f32], (num, count): (&mut [f32], &mut [u16]), (row_value, valid): (&mut [f32], &mut [u16])) {
     let w = src.len();
-    // Value-or-zero first (one select per pixel), and whether it is valid:
-    // as a valid value is positive, exactly where it is above 0. Into rows
-    // padded with zeros, so that the sums below run over the whole row
-    // (with no scalar tail) and only its R columns at each end are set again.
+    // Inverse depth or 0 first, and whether it is valid, into rows padded
+    // with zeros, so that the sums below run over the whole row (with no
+    // scalar tail) and only its R columns at each end are set again.
     row_value[..PAD].fill(0.0);
     row_value[PAD + w..].fill(0.0);
     valid[..PAD].fill(0);
     valid[PAD + w..].fill(0);
     let (values, valids) = (&mut row_value[PAD..PAD + w], &mut valid[PAD..PAD + w]);
-    for ((x, a), ok) in src.iter().zip(values).zip(valids) {
-        let x = map(*x);
-        *a = if x.is_nan() { 0.0 } else { x };
-        *ok = u16::from(*a > 0.0);
+    for ((&z, a), ok) in src.iter().zip(values).zip(valids) {
+        // A reading, as `is_valid` says, in two comparisons (false for NaN).
+        let reading = z > 0.0 && z < f32::INFINITY;
+        *a = if reading { 1.0 / z } else { 0.0 };
+        *ok = u16::from(reading);
     }
     // The padded row's views: the window of column i starts at i - R. The
     // sums from the first product, not from 0: the same bits, as every term is at least +0.
@@ -599,6 +591,7 @@ fn sobel(up: &[f32], mid: &[f32], down: &[f32], u: usize) -> (f32, f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::depth::is_valid;
 
     /// A seeded generator of uniform values in `[0, 1)` (a linear congruential one).
     fn uniform(seed: u32) -> impl FnMut() -> f32 {
@@ -729,6 +722,8 @@ mod tests {
                     match () {
                         _ if r < 0.03 => 0.0,
                         _ if r < 0.04 => f32::NAN,
+                        _ if r < 0.045 => f32::INFINITY,
+                        _ if r < 0.05 => -1.0,
                         _ if (10..20).contains(&u) && (5..12).contains(&v) => 0.0,
                         _ => 1.0 + 0.02 * v as f32 + 0.3 * f32::from(v > h / 2) + 0.01 * r,
                     }
