@@ -265,9 +265,7 @@ impl Hough {
         }
         // `before` holds the last walk's pixels, refitted (or found twice).
         std::mem::swap(&mut found, &mut before);
-        let along = |p: &(f32, f32)| (p.0 - start.0) * dir.0 + (p.1 - start.1) * dir.1;
-        let lo = found.iter().min_by(|a, b| along(a).total_cmp(&along(b))).copied().unwrap_or(start);
-        let hi = found.iter().max_by(|a, b| along(a).total_cmp(&along(b))).copied().unwrap_or(start);
+        let (lo, hi) = extremes(&found, start, dir);
         let seg = Segment { a: [lo.0, lo.1], b: [hi.0, hi.1] };
         let long = seg.length() >= params.min_length_px;
         for &(x, y) in &found {
@@ -283,6 +281,27 @@ impl Hough {
         self.found_before = before;
         long.then_some(seg)
     }
+}
+
+/// The first of `points` lowest along `dir` from `start`, and the last of
+/// those highest (as `Iterator::min_by` and `max_by` choose, by
+/// `total_cmp`), in one pass that measures each point once; `start` twice
+/// without points.
+#[inline(always)]
+fn extremes(points: &[(f32, f32)], start: (f32, f32), dir: (f32, f32)) -> ((f32, f32), (f32, f32)) {
+    let along = |p: &(f32, f32)| (p.0 - start.0) * dir.0 + (p.1 - start.1) * dir.1;
+    let Some(first) = points.first() else { return (start, start) };
+    let (mut lo, mut hi) = ((*first, along(first)), (*first, along(first)));
+    for p in &points[1..] {
+        let t = along(p);
+        if t.total_cmp(&lo.1).is_lt() {
+            lo = (*p, t);
+        }
+        if t.total_cmp(&hi.1).is_ge() {
+            hi = (*p, t);
+        }
+    }
+    (lo.0, hi.0)
 }
 
 /// Edge pixels within one pixel of the line through `start` along `dir`,
@@ -424,6 +443,27 @@ fn shuffle(points: &mut [u32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_extremes_are_those_min_by_and_max_by_choose() {
+        // Points on a grid, so that several lie equally far along a direction.
+        let mut state = 9u32;
+        let mut next = move || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 20) as f32 % 7.0
+        };
+        for dir in [(1.0, 0.0), (0.0, 1.0), (0.6, 0.8), (-0.8, 0.6)] {
+            let points: Vec<(f32, f32)> = (0..40).map(|_| (next(), next())).collect();
+            let start = (3.0, 2.0);
+            let along = |p: &(f32, f32)| (p.0 - start.0) * dir.0 + (p.1 - start.1) * dir.1;
+            let lo = points.iter().min_by(|a, b| along(a).total_cmp(&along(b))).copied();
+            let hi = points.iter().max_by(|a, b| along(a).total_cmp(&along(b))).copied();
+            assert_eq!(Some(extremes(&points, start, dir)), lo.zip(hi), "{dir:?}");
+            let ties = points.iter().filter(|p| along(p) == along(&lo.unwrap_or(start))).count();
+            assert!(dir.0 * dir.1 != 0.0 || ties > 1, "{dir:?}: ties to choose among");
+        }
+        assert_eq!(extremes(&[], (1.0, 2.0), (1.0, 0.0)), ((1.0, 2.0), (1.0, 2.0)));
+    }
 
     fn draw(edges: &mut [u8], w: usize, a: (f32, f32), b: (f32, f32)) {
         let n = (b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize;
