@@ -70,7 +70,8 @@ pub use plane::Plane;
 #[serde(default, deny_unknown_fields)]
 pub struct DetectorConfig {
     /// Canny low threshold on the derivative of inverse depth \[1/m per px^2\]. Default
-    /// `0.0008`: above the Kinect's disparity quantisation (1/348 per m) after smoothing.
+    /// `0.0005`: half the high one, so that the weaker creases of steps below
+    /// the camera continue the strong edges they touch.
     pub canny_low: f32,
     /// Canny high threshold \[1/m per px^2\]. Default `0.0010`.
     pub canny_high: f32,
