@@ -193,8 +193,8 @@ fn line_offset<T>(buffer: &[T]) -> usize {
 
 /// The horizontal pass of the normalised convolution over one row of depth
 /// \[m\]: its inverse depth (0 where it has no reading) convolved into
-/// `num`, and the valid pixels' weights into
-/// `count`, in sixteenths (the kernel's weights times 16: 1, 4, 6, 4, 1,
+/// `num`, and the valid pixels' weights into `count`, in sixteenths (the
+/// kernel's weights times 16: 1, 4, 6, 4, 1,
 /// so that a sum is a small integer and the weights cost integer adds of
 /// twice as many lanes as the floats); the R columns at each end get 0.
 /// `row_value` and `valid` are the row's scratch, `src.len() + 2 PAD` long.
@@ -286,8 +286,7 @@ fn magnitude_row([up, mid, down]: [&[f32]; 3], out: &mut [f32]) {
     let [m0, m2] = [&mid[..w], &mid[2..w + 2]];
     let [d0, d1, d2] = [&down[..w], &down[1..w + 1], &down[2..w + 2]];
     for (i, m) in out.iter_mut().enumerate() {
-        let gx = u2[i] + 2.0 * m2[i] + d2[i] - u0[i] - 2.0 * m0[i] - d0[i];
-        let gy = d0[i] + 2.0 * d1[i] + d2[i] - u0[i] - 2.0 * u1[i] - u2[i];
+        let (gx, gy) = sobel_sums([u0[i], u1[i], u2[i], m0[i], m2[i], d0[i], d1[i], d2[i]]);
         let g2 = gx * gx + gy * gy;
         // NaN (no data) becomes 0: never an edge.
         *m = g2.max(0.0);
@@ -521,9 +520,7 @@ fn suppress_block(
     let [m_dl, m_d, m_dr] = at(m_down, u0);
     let mut masks = (0u32, 0u32);
     for j in 0..BLOCK {
-        // `sobel`'s sums, term for term.
-        let gx = ur[j] + 2.0 * mr[j] + dr[j] - ul[j] - 2.0 * ml[j] - dl[j];
-        let gy = dl[j] + 2.0 * dc[j] + dr[j] - ul[j] - 2.0 * uc[j] - ur[j];
+        let (gx, gy) = sobel_sums([ul[j], uc[j], ur[j], ml[j], mr[j], dl[j], dc[j], dr[j]]);
         // `direction`'s choice, as selects of values all loaded.
         let (ax, ay) = (gx.abs(), gy.abs());
         let (across, down, falling) = (ay <= TAN_22_5 * ax, ay >= TAN_67_5 * ax, (gx > 0.0) == (gy > 0.0));
@@ -583,8 +580,18 @@ pub fn normal_at(image: &[f32], w: usize, k: usize) -> u8 {
 /// The Sobel sums (the gradient times 8) at column `u` of the row `mid`, with the rows above and below.
 #[inline(always)]
 fn sobel(up: &[f32], mid: &[f32], down: &[f32], u: usize) -> (f32, f32) {
-    let gx = up[u + 1] + 2.0 * mid[u + 1] + down[u + 1] - up[u - 1] - 2.0 * mid[u - 1] - down[u - 1];
-    let gy = down[u - 1] + 2.0 * down[u] + down[u + 1] - up[u - 1] - 2.0 * up[u] - up[u + 1];
+    let (l, r) = (u - 1, u + 1);
+    sobel_sums([up[l], up[u], up[r], mid[l], mid[r], down[l], down[u], down[r]])
+}
+
+/// The Sobel sums (the gradient times 8) from a pixel's eight neighbours:
+/// up-left, up, up-right, left, right, down-left, down, down-right. The one
+/// formula of [`magnitude_row`], [`suppress_block`] and [`sobel`], so that
+/// all three give the same bits.
+#[inline(always)]
+fn sobel_sums([ul, uc, ur, ml, mr, dl, dc, dr]: [f32; 8]) -> (f32, f32) {
+    let gx = ur + 2.0 * mr + dr - ul - 2.0 * ml - dl;
+    let gy = dl + 2.0 * dc + dr - ul - 2.0 * uc - ur;
     (gx, gy)
 }
 
