@@ -1,5 +1,5 @@
 #![allow(missing_docs)]
-//! Detector speed (issue 3): Algorithm 1 on simulated 640 x 480 Kinect frames
+//! Detector speed: Algorithm 1 on simulated 640 x 480 Kinect frames
 //! of the paper trial Building 1 Front, one thread, over 60 frames of the
 //! sweep (with and without stairs in view). Two figures: the mean time per
 //! frame (cycling over the frames), and the median frame's time (each
@@ -12,11 +12,11 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use stairway::sim::{SimConfig, SimScratch, Simulation};
 use stairway_plugin::{DetectorConfig, StairEdgeDetector};
+use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 fn detect(c: &mut Criterion) {
-    let building = stairway::building::load(Path::new("maps/paper-trials/building1-front.toml")).expect("trial");
+    let building = stairway_sim::building::load(Path::new("maps/paper-trials/building1-front.toml")).expect("trial");
     let sim = Simulation::new(&building, SimConfig { max_frames: Some(600), ..SimConfig::default() }).expect("sim");
     let mut scratch = SimScratch::default();
     let frames: Vec<_> = (0..sim.len()).step_by(10).filter_map(|k| sim.frame(k, &mut scratch)).collect();

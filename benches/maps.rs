@@ -1,5 +1,5 @@
 #![allow(missing_docs)]
-//! Map update speed (issue 5): one simulated 640 x 480 Kinect frame of the
+//! Map update speed: one simulated 640 x 480 Kinect frame of the
 //! two-floor office into the OctoMap tree (the default `OctreeConfig`:
 //! every 6th pixel each way, one ray per leaf, rays to 4.5 m, as
 //! `octomap_server` gets a voxel-filtered cloud) and into the elevation grid
@@ -9,11 +9,11 @@
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use stairway::sim::{SimConfig, SimScratch, Simulation};
 use stairway_plugin::{ElevationConfig, ElevationMap, GridGeometry, OctreeConfig, OctreeMap};
+use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 fn maps(c: &mut Criterion) {
-    let building = stairway::building::load(Path::new("maps/two-floor-office/building.toml")).expect("office");
+    let building = stairway_sim::building::load(Path::new("maps/two-floor-office/building.toml")).expect("office");
     let sim = Simulation::new(&building, SimConfig::default()).expect("sim");
     let mut scratch = SimScratch::default();
     let frames: Vec<_> = (0..sim.len()).step_by(sim.len() / 40).filter_map(|k| sim.frame(k, &mut scratch)).collect();

@@ -1,5 +1,5 @@
 #![allow(missing_docs)]
-//! Modeler speed (issue 4): one refit (Algorithm 2: outlier removal, RANSAC,
+//! Modeler speed: one refit (Algorithm 2: outlier removal, RANSAC,
 //! cross-section clusters, lattice fit) of a 100 000-voxel aggregate, one thread.
 
 use criterion::{criterion_group, criterion_main, Criterion};

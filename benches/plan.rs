@@ -1,5 +1,5 @@
 #![allow(missing_docs)]
-//! Planner speed (issue 6): 10 floors of 200 x 200 cells (400,000 nodes)
+//! Planner speed: 10 floors of 200 x 200 cells (400,000 nodes)
 //! joined by 20 portals; an A* query from a corner of the ground floor to
 //! the far corner of the top floor; one portal re-cost (new parameters,
 //! same place) and one portal move (a refit that shifts the flight).

@@ -7,12 +7,12 @@ use std::path::Path;
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
-use stairway::sim::render::IdealFrame;
-use stairway::sim::{SimConfig, SimScratch, Simulation};
 use stairway_plugin::DepthImage;
+use stairway_sim::render::IdealFrame;
+use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 fn office() -> Simulation {
-    let building = stairway::building::load(Path::new("maps/two-floor-office/building.toml")).expect("office");
+    let building = stairway_sim::building::load(Path::new("maps/two-floor-office/building.toml")).expect("office");
     Simulation::new(&building, SimConfig { max_frames: Some(600), ..SimConfig::default() }).expect("sim")
 }
 

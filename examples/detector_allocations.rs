@@ -1,5 +1,5 @@
 //! Counts the heap allocations the detector makes per frame once it is warm
-//! (issue 3: "no heap allocation per frame after the first"). It runs
+//! ("no heap allocation per frame after the first"). It runs
 //! Algorithm 1 over 60 simulated frames of the Building 1 Front sweep twice
 //! to size its buffers, then again, counting each frame's allocations and
 //! allocated bytes with a counting global allocator, and prints the median,
@@ -13,8 +13,8 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use stairway::sim::{SimConfig, SimScratch, Simulation};
 use stairway_plugin::{DetectorConfig, StairEdgeDetector};
+use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 /// The system allocator, counting allocations and the bytes asked for.
 struct Counting;
@@ -49,13 +49,13 @@ unsafe impl GlobalAlloc for Counting {
 static ALLOCATOR: Counting = Counting;
 
 fn main() -> anyhow::Result<()> {
-    let building = stairway::building::load(Path::new("maps/paper-trials/building1-front.toml"))?;
+    let building = stairway_sim::building::load(Path::new("maps/paper-trials/building1-front.toml"))?;
     let sim = Simulation::new(&building, SimConfig { max_frames: Some(600), ..SimConfig::default() })?;
     let mut scratch = SimScratch::default();
     let frames: Vec<_> = (0..sim.len()).step_by(10).filter_map(|k| sim.frame(k, &mut scratch)).collect();
     let camera = sim.config().camera;
     let mut detector = StairEdgeDetector::new(DetectorConfig::default())?;
-    let up = |f: &stairway::sim::SimFrame| f.map_from_camera.rotation.inverse() * nalgebra::Vector3::z();
+    let up = |f: &stairway_sim::SimFrame| f.map_from_camera.rotation.inverse() * nalgebra::Vector3::z();
     println!("{} frames of building1-front: two passes to warm the detector, then one counted", frames.len());
     for f in frames.iter().chain(&frames) {
         detector.detect(&f.depth, &camera, Some(up(f)))?;

@@ -13,15 +13,15 @@
 use std::path::Path;
 use std::time::Instant;
 
-use stairway::sim::{SimConfig, SimScratch, Simulation};
 use stairway_plugin::{DetectorConfig, StairEdgeDetector};
+use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 fn main() -> anyhow::Result<()> {
     let rounds: usize = match std::env::args().nth(1) {
         Some(a) => a.parse().map_err(|_| anyhow::anyhow!("ROUNDS: {a:?} is not a whole number"))?,
         None => 10,
     };
-    let building = stairway::building::load(Path::new("maps/paper-trials/building1-front.toml"))?;
+    let building = stairway_sim::building::load(Path::new("maps/paper-trials/building1-front.toml"))?;
     let sim = Simulation::new(&building, SimConfig { max_frames: Some(900), ..SimConfig::default() })?;
     let mut scratch = SimScratch::default();
     let frames: Vec<_> = (0..sim.len()).step_by(6).filter_map(|k| sim.frame(k, &mut scratch)).collect();

@@ -9,13 +9,13 @@
 
 use std::path::Path;
 
-use stairway::sim::{SimConfig, SimScratch, Simulation};
 use stairway_costmap::{judge, RobotProfile, VerdictConfig};
 use stairway_plugin::{MapperConfig, StairwayMapper};
+use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 fn main() -> anyhow::Result<()> {
     println!("Simulating a depth camera driving up to the office's main stairway...");
-    let building = stairway::building::load(Path::new("maps/two-floor-office/building.toml"))?;
+    let building = stairway_sim::building::load(Path::new("maps/two-floor-office/building.toml"))?;
     let config = SimConfig { route: Some("lobby-approach".into()), ..SimConfig::default() };
     let sim = Simulation::new(&building, config)?;
     let camera = sim.config().camera;
@@ -38,7 +38,7 @@ fn main() -> anyhow::Result<()> {
     for m in mapper.stairways() {
         println!(
             "stairway {}: {} observations, step height {:.3} m, depth {:.3} m, width {:.2} m, pitch {:.1} deg, foot at ({:.2}, {:.2}, {:.2})",
-            m.id, m.observations, m.step_height_m, m.step_depth_m, m.size_m[1], m.pitch_deg, m.bottom_m[0], m.bottom_m[1], m.bottom_m[2]
+            m.id, m.observations, m.step_height_m, m.step_depth_m, m.size_m.width, m.pitch_deg, m.bottom_m[0], m.bottom_m[1], m.bottom_m[2]
         );
         match portals.iter().find(|p| p.stairway == m.id) {
             Some(p) => {

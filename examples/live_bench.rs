@@ -19,13 +19,13 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use stairway::input::bag::McapMessages;
 use stairway::live::fleet::{FleetConfig, FleetService};
 use stairway::live::node::{Node, NodeOptions};
 use stairway::live::player::wait_for_match;
 use stairway::live::session::ZenohArgs;
-use stairway::ros::bag::McapMessages;
-use stairway::sim::{SimConfig, Simulation};
 use stairway_costmap::RobotProfile;
+use stairway_sim::{SimConfig, Simulation};
 use zenoh::qos::CongestionControl;
 use zenoh::{Session, Wait};
 
@@ -45,6 +45,48 @@ struct Run {
     latencies_ms: Vec<f64>,
 }
 
+/// Times each stairway update from its depth frame's stamp (the update's
+/// attachment) to its arrival, into `latencies`.
+fn time_updates(
+    session: &Session,
+    id: &str,
+    sent: Arc<Mutex<HashMap<u64, Instant>>>,
+    latencies: Arc<Mutex<Vec<f64>>>,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    session
+        .declare_subscriber(format!("stairway/{id}/stairways"))
+        .callback(move |sample: zenoh::sample::Sample| {
+            let Some(a) = sample.attachment() else { return };
+            let bytes = a.to_bytes();
+            let Ok(stamp) = <[u8; 8]>::try_from(bytes.as_ref()) else { return };
+            let ns = u64::from_le_bytes(stamp);
+            let at = sent.lock().ok().and_then(|m| m.get(&ns).copied());
+            if let (Some(at), Ok(mut l)) = (at, latencies.lock()) {
+                l.push(at.elapsed().as_secs_f64() * 1e3);
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// The node's state once it has taken all `frames` (or after 10 s).
+fn wait_until_taken(node: &Node, frames: u32) -> Option<stairway::live::schema::NodeState> {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut state = node.state();
+    while Instant::now() < deadline {
+        state = node.state();
+        let s = state.as_ref().map(|s| &s.status);
+        if s.is_some_and(|s| {
+            s.frames_in == u64::from(frames)
+                && s.frames_processed + s.frames_dropped + s.skipped.values().sum::<u64>() >= s.frames_in
+        }) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    state
+}
+
 /// Plays `messages` into a fresh node at `hz` depth frames per second (0: unpaced).
 fn run_node(endpoint: &str, messages: &[(String, u64, Vec<u8>)], hz: f64, id: &str) -> anyhow::Result<Run> {
     let spot = RobotProfile::load(Path::new("maps/robots/spot.toml"))?;
@@ -52,21 +94,7 @@ fn run_node(endpoint: &str, messages: &[(String, u64, Vec<u8>)], hz: f64, id: &s
     let session = open("client", &[], &[endpoint.to_owned()])?;
     let sent: Arc<Mutex<HashMap<u64, Instant>>> = Arc::default();
     let latencies: Arc<Mutex<Vec<f64>>> = Arc::default();
-    let (s, l) = (sent.clone(), latencies.clone());
-    let subscriber = session
-        .declare_subscriber(format!("stairway/{id}/stairways"))
-        .callback(move |sample: zenoh::sample::Sample| {
-            let Some(a) = sample.attachment() else { return };
-            let bytes = a.to_bytes();
-            let Ok(stamp) = <[u8; 8]>::try_from(bytes.as_ref()) else { return };
-            let ns = u64::from_le_bytes(stamp);
-            let at = s.lock().ok().and_then(|m| m.get(&ns).copied());
-            if let (Some(at), Ok(mut l)) = (at, l.lock()) {
-                l.push(at.elapsed().as_secs_f64() * 1e3);
-            }
-        })
-        .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let subscriber = time_updates(&session, id, sent.clone(), latencies.clone())?;
     let mut publishers = HashMap::new();
     for (topic, _, _) in messages {
         if !publishers.contains_key(topic) {
@@ -101,20 +129,7 @@ fn run_node(endpoint: &str, messages: &[(String, u64, Vec<u8>)], hz: f64, id: &s
             p.put(data.clone()).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
         }
     }
-    // Until the node has taken the last frame.
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let mut state = node.state();
-    while Instant::now() < deadline {
-        state = node.state();
-        let s = state.as_ref().map(|s| &s.status);
-        if s.is_some_and(|s| {
-            s.frames_in == u64::from(frame)
-                && s.frames_processed + s.frames_dropped + s.skipped.values().sum::<u64>() >= s.frames_in
-        }) {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let state = wait_until_taken(&node, frame);
     let seconds = started.elapsed().as_secs_f64();
     drop(subscriber);
     let status = state.map(|s| s.status).unwrap_or_default();
@@ -133,10 +148,11 @@ fn run_node(endpoint: &str, messages: &[(String, u64, Vec<u8>)], hz: f64, id: &s
 
 fn main() -> anyhow::Result<()> {
     println!("Simulating the office's lobby approach (640 x 480 depth, 30 Hz) into a rosbag2 folder...");
-    let building = stairway::building::load(Path::new("maps/two-floor-office/building.toml"))?;
+    let building = stairway_sim::building::load(Path::new("maps/two-floor-office/building.toml"))?;
     let sim = Simulation::new(&building, SimConfig { route: Some("lobby-approach".into()), ..SimConfig::default() })?;
     let dir = std::env::temp_dir().join(format!("stairway-live-bench-{}", std::process::id()));
-    stairway::record::write_rosbag(&sim, &building, &dir, &mut |_, _| {}).map_err(|e| anyhow::anyhow!("{e}"))?;
+    stairway::output::sim_recording::write_rosbag(&sim, &building, &dir, &mut |_, _| {})
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut reader = McapMessages::open(&dir)?;
     let mut messages = Vec::new();
     while let Some(m) = reader.next_message() {
@@ -168,11 +184,18 @@ fn main() -> anyhow::Result<()> {
         );
     }
 
+    fleet_bench(&endpoint)?;
+    router.close().wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+/// The fleet merger with ten robots publishing their stairway arrays at rising rates.
+fn fleet_bench(endpoint: &str) -> anyhow::Result<()> {
     println!("\n3. The fleet merger with ten robots publishing their stairway arrays at rising rates...");
-    let fleet = FleetService::start(open("client", &[], std::slice::from_ref(&endpoint))?, FleetConfig::default())?;
-    let robots: Vec<(Session, zenoh::pubsub::Publisher<'static>, Vec<u8>)> = (0..10)
+    let fleet = FleetService::start(open("client", &[], &[endpoint.to_owned()])?, FleetConfig::default())?;
+    let robots: Vec<Robot> = (0..10)
         .map(|i| -> anyhow::Result<_> {
-            let s = open("client", &[], std::slice::from_ref(&endpoint))?;
+            let s = open("client", &[], &[endpoint.to_owned()])?;
             let p = s
                 .declare_publisher(format!("stairway/robot{i}/stairways"))
                 .congestion_control(CongestionControl::Block)
@@ -195,28 +218,7 @@ fn main() -> anyhow::Result<()> {
     for hz in [10.0, 30.0, 100.0, 300.0, 1000.0] {
         let before = fleet.state().updates;
         let run_for = Duration::from_secs(3);
-        let started = Instant::now();
-        let sent: u64 = std::thread::scope(|scope| {
-            let threads: Vec<_> = robots
-                .iter()
-                .map(|(_, p, bytes)| {
-                    scope.spawn(move || {
-                        let mut n = 0u64;
-                        while started.elapsed() < run_for {
-                            let due = started + Duration::from_secs_f64(n as f64 / hz);
-                            if let Some(w) = due.checked_duration_since(Instant::now()) {
-                                std::thread::sleep(w);
-                            }
-                            if p.put(bytes.clone()).wait().is_ok() {
-                                n += 1;
-                            }
-                        }
-                        n
-                    })
-                })
-                .collect();
-            threads.into_iter().map(|t| t.join().unwrap_or(0)).sum()
-        });
+        let sent = offer(&robots, hz, run_for);
         // Until the merger has taken what was sent (or a second more).
         let settle = Instant::now();
         while fleet.state().updates - before < sent && settle.elapsed() < Duration::from_secs(1) {
@@ -238,8 +240,35 @@ fn main() -> anyhow::Result<()> {
         drop(p);
         s.close().wait().map_err(|e| anyhow::anyhow!("{e}"))?;
     }
-    router.close().wait().map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(())
+}
+
+type Robot = (Session, zenoh::pubsub::Publisher<'static>, Vec<u8>);
+
+/// Every robot puts its array at `hz` for `run_for`, each on its own thread; the count put.
+fn offer(robots: &[Robot], hz: f64, run_for: Duration) -> u64 {
+    let started = Instant::now();
+    std::thread::scope(|scope| {
+        let threads: Vec<_> = robots
+            .iter()
+            .map(|(_, p, bytes)| {
+                scope.spawn(move || {
+                    let mut n = 0u64;
+                    while started.elapsed() < run_for {
+                        let due = started + Duration::from_secs_f64(n as f64 / hz);
+                        if let Some(w) = due.checked_duration_since(Instant::now()) {
+                            std::thread::sleep(w);
+                        }
+                        if p.put(bytes.clone()).wait().is_ok() {
+                            n += 1;
+                        }
+                    }
+                    n
+                })
+            })
+            .collect();
+        threads.into_iter().map(|t| t.join().unwrap_or(0)).sum()
+    })
 }
 
 fn stairway_json(id: usize, c: [f64; 3], h: f64, yaw: f64) -> serde_json::Value {

@@ -1,6 +1,6 @@
 //! Feeds 10,000 observations of one simulated stairway to the tracker and
 //! prints, every 1,000, the aggregate's voxel count and the process's peak
-//! memory (issue 4, "memory stays flat"). Both level off: a voxel holds one
+//! memory ("memory stays flat"). Both level off: a voxel holds one
 //! running mean however many points fall in it, and a voxel that no
 //! observation has hit for `prune_after_observations` (100) observations
 //! per point it holds is pruned at the next refit, so the strays of each
@@ -16,8 +16,8 @@ use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use rand_pcg::Pcg64Mcg;
-use stairway::sim::{SimConfig, SimScratch, Simulation};
 use stairway_plugin::{DetectorConfig, ModelConfig, StairEdgeDetector, StairwayTracker};
+use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 /// Peak resident memory of this process \[KiB\], from /proc (Linux).
 fn peak_kib() -> Option<u64> {
@@ -28,7 +28,7 @@ fn peak_kib() -> Option<u64> {
 
 fn main() -> anyhow::Result<()> {
     println!("Simulating Building 1 Front and detecting its stair edges in 400 frames...");
-    let building = stairway::building::load(Path::new("maps/paper-trials/building1-front.toml"))?;
+    let building = stairway_sim::building::load(Path::new("maps/paper-trials/building1-front.toml"))?;
     let sim = Simulation::new(&building, SimConfig { max_frames: Some(400), ..SimConfig::default() })?;
     let mut detector = StairEdgeDetector::new(DetectorConfig::default())?;
     let mut scratch = SimScratch::default();

@@ -10,8 +10,9 @@
 use std::path::PathBuf;
 
 use stairway::live::player::{play, PlayOptions};
+use stairway::live::ros_link::{RosLink, RosOptions};
 use stairway::live::session::ZenohArgs;
-use stairway::sim::{SimConfig, Simulation};
+use stairway_sim::{SimConfig, Simulation};
 use zenoh::Wait;
 
 fn main() -> anyhow::Result<()> {
@@ -23,17 +24,18 @@ fn main() -> anyhow::Result<()> {
         None => {
             let dir = std::env::temp_dir().join("stairway-z-pub-lobby");
             println!("No recording given: simulating the office's lobby approach into {}...", dir.display());
-            let building = stairway::building::load(std::path::Path::new("maps/two-floor-office/building.toml"))?;
+            let building = stairway_sim::building::load(std::path::Path::new("maps/two-floor-office/building.toml"))?;
             let sim =
                 Simulation::new(&building, SimConfig { route: Some("lobby-approach".into()), ..SimConfig::default() })?;
-            stairway::record::write_rosbag(&sim, &building, &dir, &mut |_, _| {})
+            stairway::output::sim_recording::write_rosbag(&sim, &building, &dir, &mut |_, _| {})
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
             dir
         }
     };
     let session = ZenohArgs { connect, no_multicast: flag("-e").is_some(), ..ZenohArgs::default() }.open()?;
     println!("Playing {} into Zenoh (waiting up to 10 s for a depth subscriber)...", recording.display());
-    let report = play(&session, &recording, &PlayOptions::default())?;
+    let link = RosLink::new(&session, RosOptions { node_name: "z_pub_depth".into(), ..RosOptions::default() })?;
+    let report = play(&link.blocking(), &recording, &PlayOptions::default())?;
     let mut keys: Vec<_> = report.by_key.into_iter().collect();
     keys.sort();
     for (key, n) in keys {

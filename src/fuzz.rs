@@ -15,11 +15,11 @@ use nalgebra::Isometry3;
 use rand::{Rng, RngCore};
 use stairway_plugin::{DepthImage, MapperConfig, PinholeCamera, StairwayMapper};
 
+use crate::input::bag::{camera_of, depth_of, BagFrames, BagOptions};
+use crate::input::tf::TfBuffer;
 use crate::live::fleet::{parse_stairways, FleetConfig, FleetMap};
-use crate::ros::bag::{camera_of, depth_of, BagFrames, BagOptions};
 use crate::ros::bag_writer::{transform, BagWriter};
 use crate::ros::msgs::{self, types, CameraInfo, Header, Image, Odometry, TfMessage, Time};
-use crate::ros::tf::TfBuffer;
 
 /// The targets, by name.
 pub const TARGETS: [&str; 9] = [
@@ -79,8 +79,8 @@ pub fn run(target: &str, bytes: &[u8]) {
         }
         "building" => {
             if let Ok(text) = std::str::from_utf8(bytes) {
-                if let Ok(b) = crate::building::parse(text, Path::new("fuzz.toml")) {
-                    let _ = crate::building::SurveyedMap::of(&b, 0.25);
+                if let Ok(b) = stairway_sim::building::parse(text, Path::new("fuzz.toml")) {
+                    let _ = stairway_sim::building::SurveyedMap::of(&b, 0.25);
                 }
             }
         }

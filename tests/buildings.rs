@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use stairway::building::{self, BuildingError};
+use stairway_sim::building::{self, BuildingError};
 
 fn building_files() -> Vec<PathBuf> {
     let mut out = Vec::new();

@@ -3,10 +3,10 @@
 
 use std::path::Path;
 
-use stairway::building;
-use stairway::sim::visibility::EdgeVisibility;
-use stairway::sim::{SimConfig, SimScratch, Simulation};
 use stairway_plugin::{DetectorConfig, StairEdgeDetector};
+use stairway_sim::building;
+use stairway_sim::visibility::EdgeVisibility;
+use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 /// Per sequence: frames that qualify, of those detected, frames with any detection.
 struct Rates {

@@ -63,7 +63,7 @@ fn an_mcap_record_with_an_absurd_length_is_an_error_not_an_abort() {
     run("mcap", &bytes);
     let path = super::scratch("absurd.mcap");
     std::fs::write(&path, &bytes).expect("write");
-    let mut frames = stairway::ros::bag::BagFrames::open(&path, Default::default()).expect("open");
+    let mut frames = stairway::input::bag::BagFrames::open(&path, Default::default()).expect("open");
     let read = frames.by_ref().count();
     let e = frames.error.take().expect("an error").to_string();
     assert!(e.contains(&path.display().to_string()) && e.contains("7953759501473250314"), "{e}");

@@ -4,11 +4,11 @@
 use std::path::Path;
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
-use stairway::building;
 use stairway::eval::{self, Case};
-use stairway::sim::{SimConfig, Simulation};
 use stairway_plugin::model::{fit_model, voxel::VoxelGrid};
 use stairway_plugin::{DetectorConfig, ModelConfig};
+use stairway_sim::building;
+use stairway_sim::{SimConfig, Simulation};
 
 fn print(cases: &[Case]) {
     for c in cases {

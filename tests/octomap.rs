@@ -1,21 +1,18 @@
-//! OctoMap (issue 5): the real `geb079.bt`, and an octree built from a
+//! OctoMap: the real `geb079.bt`, and an octree built from a
 //! simulated sequence of the two-floor office, checked against the building.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use nalgebra::Point3;
-use stairway::building::{self, building_solids, SolidKind};
-use stairway::sim::{SimConfig, SimScratch, Simulation};
 use stairway_plugin::octomap::Occupancy;
 use stairway_plugin::{OccupancyTree, OctreeConfig, OctreeMap};
+use stairway_sim::building::{self, building_solids, SolidKind};
+use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 const GEB079: &str = "../shared/data/real/octomap/geb079.bt";
 
 fn temp(name: &str) -> PathBuf {
-    let dir = super::scratch("octomap");
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    super::common::file_in("octomap", name)
 }
 
 #[test]
@@ -91,8 +88,7 @@ fn truncated_and_garbage_files_are_errors_naming_the_file() {
 
 #[test]
 fn stairway_octomap_info_and_slice() {
-    let out =
-        Command::new(env!("CARGO_BIN_EXE_stairway")).args(["octomap", "info", GEB079, "--json"]).output().unwrap();
+    let out = super::common::stairway_command().args(["octomap", "info", GEB079, "--json"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["resolution_m"], 0.08);
@@ -100,7 +96,7 @@ fn stairway_octomap_info_and_slice() {
     assert_eq!(v["min_m"].as_array().unwrap().len(), 3);
     assert!(v["max_m"][0].as_f64().unwrap() > 30.0);
     let pgm = temp("slice.pgm");
-    let out = Command::new(env!("CARGO_BIN_EXE_stairway"))
+    let out = super::common::stairway_command()
         .args(["octomap", "slice", GEB079, "--z", "1.0", "--out"])
         .arg(&pgm)
         .output()
@@ -114,7 +110,7 @@ fn stairway_octomap_info_and_slice() {
 }
 
 /// Whether `p` lies inside one of `solids` grown by `margin` (shrunk when negative).
-fn near_solid(solids: &[stairway::building::Solid], p: Point3<f64>, margin: f64) -> bool {
+fn near_solid(solids: &[stairway_sim::building::Solid], p: Point3<f64>, margin: f64) -> bool {
     solids.iter().any(|s| {
         let local = s.map_from_box.inverse() * (p - s.center);
         (0..3).all(|k| local[k].abs() <= s.half_m[k] + margin)

@@ -3,12 +3,12 @@
 
 use std::path::Path;
 
-use stairway::building;
-use stairway::demo::{office_frames, office_input};
+use stairway::input::simulated::{office_frames, office_input};
 use stairway::pipeline;
-use stairway::sim::{SimConfig, Simulation};
 use stairway_costmap::{FloorPlanner, RobotProfile, VerdictConfig, Waypoint};
 use stairway_plugin::MapperConfig;
+use stairway_sim::building;
+use stairway_sim::{SimConfig, Simulation};
 
 #[test]
 fn the_office_run_finds_both_floors_both_stairways_and_plans_over_them() {
@@ -16,7 +16,8 @@ fn the_office_run_finds_both_floors_both_stairways_and_plans_over_them() {
     let robots = RobotProfile::load_dir(Path::new("maps/robots")).unwrap();
     let (sims, _) = office_frames(&b).unwrap();
     let result =
-        pipeline::run(office_input(&sims), "map", MapperConfig::default(), &robots, &mut |_| {}, &mut |_| {}).unwrap();
+        pipeline::run(office_input(&sims), "map", MapperConfig::default(), &robots, &mut |_| {}, &mut |_, _| {})
+            .unwrap();
     let floors = result.mapper.floors();
     assert_eq!(floors.len(), 2, "{floors:?}");
     assert!(floors[0].abs() < 0.03 && (floors[1] - 3.5).abs() < 0.03, "{floors:?}");
@@ -69,7 +70,7 @@ fn the_lab_splits_into_its_floors_and_anchors_each_flight_between_the_right_two(
     let configs = ["street", "ground", "first"].map(|f| SimConfig { floor: Some(f.into()), ..SimConfig::default() });
     let sims = Simulation::sequence(&b, configs.to_vec()).unwrap();
     let result =
-        pipeline::run(office_input(&sims), "map", MapperConfig::default(), &[], &mut |_| {}, &mut |_| {}).unwrap();
+        pipeline::run(office_input(&sims), "map", MapperConfig::default(), &[], &mut |_| {}, &mut |_, _| {}).unwrap();
     let floors = result.mapper.floors();
     let expected = [0.0, 0.51, 4.11];
     assert_eq!(floors.len(), 3, "{floors:?}");

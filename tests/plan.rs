@@ -1,14 +1,13 @@
-//! Robot profiles, verdicts and the multi-floor planner (issue 6) on the
+//! Robot profiles, verdicts and the multi-floor planner on the
 //! bundled buildings' surveyed maps.
 
 use std::path::Path;
-use std::process::Command;
 
-use stairway::building::{self, SurveyedMap};
 use stairway_costmap::{FloorPlanner, Plan, RobotProfile, VerdictConfig};
+use stairway_sim::building::{self, SurveyedMap};
 
 fn robot(name: &str) -> RobotProfile {
-    RobotProfile::load(&Path::new("maps/robots").join(format!("{name}.toml"))).unwrap()
+    super::common::robot(name)
 }
 
 fn office() -> SurveyedMap {
@@ -144,7 +143,7 @@ fn the_blocked_flight_of_the_lab_leads_nowhere() {
 fn stairway_plan_prints_json_and_pictures() {
     let out = super::scratch("plan");
     let run = |robot: &str, extra: &[&str]| {
-        let output = Command::new(env!("CARGO_BIN_EXE_stairway"))
+        let output = super::common::stairway_command()
             .args(["plan", "--building", "maps/two-floor-office", "--robot", robot, "--out"])
             .arg(&out)
             .args(extra)

@@ -1,4 +1,4 @@
-//! ROS 2 recordings (issue 7): rosbag2 folders written by the simulator and
+//! ROS 2 recordings: rosbag2 folders written by the simulator and
 //! by the Python `rosbags` package, read back with every frame's pose; cut
 //! and corrupt files.
 
@@ -6,15 +6,13 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use nalgebra::{Isometry3, Matrix4, Rotation3, Translation3, UnitQuaternion};
-use stairway::building;
-use stairway::record::write_rosbag;
-use stairway::ros::bag::{BagFrames, BagOptions};
-use stairway::sim::{SimConfig, SimScratch, Simulation};
+use stairway::input::bag::{BagFrames, BagOptions};
+use stairway::output::sim_recording::write_rosbag;
+use stairway_sim::building;
+use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 fn temp(name: &str) -> PathBuf {
-    let dir = super::scratch(&format!("rosbag-{name}"));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    super::common::fresh(&format!("rosbag-{name}"))
 }
 
 fn sim(frames: usize) -> (building::Building, Simulation) {
@@ -56,7 +54,7 @@ fn the_simulators_bag_gives_every_frame_its_true_pose() {
 }
 
 fn stairway_run(input: &Path, out: &Path) -> (bool, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_stairway")).arg("run").arg(input).arg("--out").arg(out).output().unwrap();
+    let o = super::common::stairway_command().arg("run").arg(input).arg("--out").arg(out).output().unwrap();
     (o.status.success(), String::from_utf8_lossy(&o.stderr).into_owned())
 }
 
@@ -115,6 +113,7 @@ fn a_cut_or_corrupt_file_keeps_what_was_readable_and_fails_naming_the_file_and_t
 /// Writes a bag with the rosbags package and reads it back, checking each
 /// frame's stamp, pose, depth and intrinsics against what the writer printed.
 fn read_rosbags_bag(name: &str, mode: &[&str], options: BagOptions) {
+    super::common::require_python("rosbags", "rosbags");
     let dir = temp(name);
     let out =
         Command::new("python3").arg("tests/fixtures/write_rosbag.py").arg(&dir).arg("12").args(mode).output().unwrap();
@@ -183,7 +182,7 @@ fn stairway_eval_reads_a_bag_with_its_truth_beside_it() {
     let (b, sim) = sim(300);
     let dir = temp("eval");
     write_rosbag(&sim, &b, &dir, &mut |_, _| {}).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_stairway"))
+    let out = super::common::stairway_command()
         .arg("eval")
         .arg(&dir)
         .arg("--json")

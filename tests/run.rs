@@ -1,12 +1,11 @@
 //! `stairway run` over a simulated recording: the report against the scene's truth.
 
 use std::path::PathBuf;
-use std::process::Command;
 
-use stairway::record::TruthFile;
+use stairway::output::sim_recording::TruthFile;
 
 fn stairway(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_stairway")).args(args).output().expect("stairway runs");
+    let out = super::common::stairway(args);
     (
         out.status.success(),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -15,9 +14,7 @@ fn stairway(args: &[&str]) -> (bool, String, String) {
 }
 
 fn temp(name: &str) -> PathBuf {
-    let dir = super::scratch(&format!("run-{name}"));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    super::common::fresh(&format!("run-{name}"))
 }
 
 #[test]
@@ -88,6 +85,34 @@ fn run_reports_the_simulated_stairway_with_verdicts_for_every_robot() {
     for t in ["/stairway/scene/packbot", "/stairway/portals", "/stairway/edge_points"] {
         assert_eq!(topics.get(t), Some(&1), "{t}: {topics:?}");
     }
+    // What Foxglove plays, read back by a reader this project did not write.
+    super::common::require_python("mcap", "mcap");
+    super::common::require_python("rosbags", "rosbags");
+    let read = std::process::Command::new("python3")
+        .args(["tests/fixtures/read_results_mcap.py", out.join("results.mcap").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(read.status.success(), "read_results_mcap.py: {}", String::from_utf8_lossy(&read.stderr));
+    let channels: serde_json::Value = serde_json::from_slice(&read.stdout).unwrap();
+    let schema_of = |topic: &str| (channels[topic]["schema"].clone(), channels[topic]["encoding"].clone());
+    for (topic, schema, encoding, count) in [
+        ("/camera/depth/image_raw", "sensor_msgs/msg/Image", "cdr", 60),
+        ("/camera/depth/calibration", "foxglove.CameraCalibration", "json", 60),
+        ("/tf", "tf2_msgs/msg/TFMessage", "cdr", 599),
+        ("/stairway/floor0/grid", "foxglove.Grid", "json", 1),
+        ("/camera/path", "foxglove.PosesInFrame", "json", 1),
+        ("/stairway/scene/spot", "foxglove.SceneUpdate", "json", 1),
+    ] {
+        assert_eq!(schema_of(topic), (schema.into(), encoding.into()), "{topic}: {channels}");
+        assert_eq!(channels[topic]["count"], count, "{topic}: {channels}");
+    }
+    assert_eq!(channels["/tf"]["frames"], serde_json::json!(["map", "camera_depth_optical_frame"]), "{channels}");
+    assert_eq!(channels["/camera/path"]["poses"], 599, "{channels}");
+    assert_eq!(channels["/stairway/floor0/grid"]["cells_ok"], true, "{channels}");
+    // The model forms over several refits, each an update, and never more than frames.
+    let updates = channels["/stairway/models"]["count"].as_u64().unwrap();
+    assert!((3..599).contains(&updates), "{updates} model updates: {channels}");
+    assert_eq!(channels["/stairway/models"]["entities"], 1, "{channels}");
     let (ok, info, _) = stairway(&["octomap", "info", out.join("octree.bt").to_str().unwrap(), "--json"]);
     assert!(ok && info.contains("\"resolution_m\": 0.05"), "{info}");
     let _ = std::fs::remove_dir_all(&rec);

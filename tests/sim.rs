@@ -4,12 +4,12 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
-use stairway::building::Solid;
-use stairway::sim::noise::NoiseConfig;
-use stairway::sim::odometry::OdometryConfig;
-use stairway::sim::render::{IdealFrame, Renderer};
-use stairway::sim::trajectory::{BasePose, MountConfig};
 use stairway_plugin::{DepthImage, PinholeCamera};
+use stairway_sim::building::Solid;
+use stairway_sim::noise::NoiseConfig;
+use stairway_sim::odometry::OdometryConfig;
+use stairway_sim::render::{IdealFrame, Renderer};
+use stairway_sim::trajectory::{BasePose, MountConfig};
 
 /// A camera at the origin looking along map +x, level (optical z = map x).
 fn camera_along_x(height_m: f64) -> Isometry3<f64> {
@@ -183,9 +183,9 @@ fn odometry_drift_grows_with_distance_as_configured() {
 
 #[test]
 fn no_published_pose_is_the_true_one() {
-    let b = stairway::building::load(std::path::Path::new("maps/paper-trials/building3.toml")).expect("trial");
-    let config = stairway::sim::SimConfig { max_frames: Some(400), ..Default::default() };
-    let sim = stairway::sim::Simulation::new(&b, config).expect("sim");
+    let b = stairway_sim::building::load(std::path::Path::new("maps/paper-trials/building3.toml")).expect("trial");
+    let config = stairway_sim::SimConfig { max_frames: Some(400), ..Default::default() };
+    let sim = stairway_sim::Simulation::new(&b, config).expect("sim");
     let (truth, odom) = sim.base_poses();
     for (k, (t, o)) in truth.iter().zip(odom).enumerate() {
         let moved = (t.x - o.x).hypot(t.y - o.y) + (t.yaw - o.yaw).abs();
@@ -198,13 +198,11 @@ fn no_published_pose_is_the_true_one() {
 
 #[test]
 fn frames_are_deterministic_and_seeded() {
-    let b = stairway::building::load(std::path::Path::new("maps/paper-trials/building1-front.toml")).expect("trial");
+    let b =
+        stairway_sim::building::load(std::path::Path::new("maps/paper-trials/building1-front.toml")).expect("trial");
     let make = |seed| {
-        stairway::sim::Simulation::new(
-            &b,
-            stairway::sim::SimConfig { seed, max_frames: Some(50), ..Default::default() },
-        )
-        .expect("sim")
+        stairway_sim::Simulation::new(&b, stairway_sim::SimConfig { seed, max_frames: Some(50), ..Default::default() })
+            .expect("sim")
     };
     let (a, again, other) = (make(5), make(5), make(6));
     let mut scratch = Default::default();

@@ -1,16 +1,15 @@
 //! `stairway sim` writes a TUM folder that reads back whole.
 
 use std::path::Path;
-use std::process::Command;
 
-use stairway::record::TruthFile;
-use stairway::tum::TumRecording;
+use stairway::input::tum::TumRecording;
+use stairway::output::sim_recording::TruthFile;
 
 /// `stairway sim` of Davis Hall Front (seed 3), `frames` frames into a fresh scratch folder `name`.
 fn simulate_davis_hall_front(name: &str, frames: usize) -> std::path::PathBuf {
     let out = super::scratch(name);
     let _ = std::fs::remove_dir_all(&out);
-    let status = Command::new(env!("CARGO_BIN_EXE_stairway"))
+    let status = super::common::stairway_command()
         .args([
             "sim",
             "maps/paper-trials/davis-hall-front.toml",
@@ -65,7 +64,7 @@ fn a_closed_stdout_ends_detect_quietly() {
     use std::process::Stdio;
     let out = simulate_davis_hall_front("sim-pipe", 30);
     // `stairway detect REC | head -0`: the reading end closed before the first line is written.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_stairway"))
+    let mut child = super::common::stairway_command()
         .arg("detect")
         .arg(&out)
         .stdout(Stdio::piped())
@@ -78,4 +77,76 @@ fn a_closed_stdout_ends_detect_quietly() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert_ne!(output.status.code(), Some(101), "{stderr}");
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Rewrites `file` (TUM poses: `t tx ty tz qx qy qz qw`) with a sample
+/// half-way between each two, interpolated, so that the poses run at twice
+/// the frames' rate; the frames' own stamps keep their exact poses.
+fn double_pose_rate(file: &Path) {
+    let rec_dir = file.parent().expect("folder");
+    let rec = TumRecording::open(rec_dir).expect("reads");
+    let poses = if file.ends_with("odometry.txt") { &rec.odometry } else { &rec.groundtruth };
+    let line = |t: f64, p: &nalgebra::Isometry3<f64>| {
+        let (v, q) = (p.translation.vector, p.rotation.coords);
+        format!("{t:.6} {:.9} {:.9} {:.9} {:.12} {:.12} {:.12} {:.12}\n", v.x, v.y, v.z, q.x, q.y, q.z, q.w)
+    };
+    let mut text = String::from("# timestamp tx ty tz qx qy qz qw\n");
+    for pair in poses.windows(2) {
+        text += &line(pair[0].stamp_s, &pair[0].pose);
+        let mid = stairway::input::pose::blend(&pair[0].pose, &pair[1].pose, 0.5);
+        text += &line(0.5 * (pair[0].stamp_s + pair[1].stamp_s), &mid);
+    }
+    if let Some(last) = poses.last() {
+        text += &line(last.stamp_s, &last.pose);
+    }
+    std::fs::write(file, text).expect("pose file");
+}
+
+/// The poses as written, rounded as the rewrite rounds them, so that the
+/// two recordings differ only in their pose rate.
+fn rewrite_at_same_rate(file: &Path) {
+    let rec = TumRecording::open(file.parent().expect("folder")).expect("reads");
+    let poses = if file.ends_with("odometry.txt") { &rec.odometry } else { &rec.groundtruth };
+    let mut text = String::from("# timestamp tx ty tz qx qy qz qw\n");
+    for s in poses {
+        let (v, q) = (s.pose.translation.vector, s.pose.rotation.coords);
+        text += &format!(
+            "{:.6} {:.9} {:.9} {:.9} {:.12} {:.12} {:.12} {:.12}\n",
+            s.stamp_s, v.x, v.y, v.z, q.x, q.y, q.z, q.w
+        );
+    }
+    std::fs::write(file, text).expect("pose file");
+}
+
+#[test]
+fn detect_and_eval_take_each_frames_pose_at_its_stamp_when_the_pose_rate_differs() {
+    let same = simulate_davis_hall_front("pose-rate-same", 240);
+    let doubled = simulate_davis_hall_front("pose-rate-doubled", 240);
+    for name in ["groundtruth.txt", "odometry.txt"] {
+        rewrite_at_same_rate(&same.join(name));
+        double_pose_rate(&doubled.join(name));
+    }
+    let rec = TumRecording::open(&doubled).expect("reads");
+    assert_eq!(rec.odometry.len(), 2 * rec.frames.len() - 1, "the poses run at twice the frames' rate");
+    let detect = |dir: &Path| -> serde_json::Value {
+        serde_json::from_str(&super::common::stairway_ok(&["detect", dir.to_str().expect("path"), "--json"]))
+            .expect("JSON")
+    };
+    let (a, b) = (detect(&same), detect(&doubled));
+    assert!(a["detections"].as_u64().expect("detections") > 20, "the sweep shows its flight: {}", a["detections"]);
+    assert_eq!(a["per_frame"], b["per_frame"], "the same frames, the same gravity, the same detections");
+    let plots = super::common::scratch("pose-rate-plots");
+    let eval = |dir: &Path| -> serde_json::Value {
+        let (dir, plots) = (dir.to_str().expect("path"), plots.to_str().expect("path"));
+        serde_json::from_str(&super::common::stairway_ok(&["eval", dir, "--json", "--out", plots])).expect("JSON")
+    };
+    let (a, b) = (eval(&same), eval(&doubled));
+    let cases = a["recording"].as_array().expect("cases");
+    assert!(!cases.is_empty());
+    for (x, y) in cases.iter().zip(b["recording"].as_array().expect("cases")) {
+        for k in 0..4 {
+            let (u, v) = (x["estimate"][k].as_f64().expect("estimate"), y["estimate"][k].as_f64().expect("estimate"));
+            assert!((u - v).abs() < 1e-6, "estimate {k}: {u} at the frames' rate, {v} at twice it");
+        }
+    }
 }

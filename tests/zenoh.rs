@@ -7,44 +7,44 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use stairway::building::{self, Building};
 use stairway::live::fleet::{FleetConfig, FleetService};
 use stairway::live::keys::topic_key;
 use stairway::live::node::{Node, NodeOptions};
 use stairway::live::player::{play, wait_for_match, PlayOptions};
+use stairway::live::ros_link::{RosLink, RosOptions};
 use stairway::live::schema::{FleetState, NodeState, Source};
 use stairway::live::session::{ZenohArgs, TLS_BUILT_IN};
-use stairway::record;
+use stairway::output::sim_recording;
 use stairway::ros::msgs::{self, types, CameraInfo, Header, Image, TfMessage, Time};
-use stairway::sim::{SimConfig, Simulation};
 use stairway_costmap::RobotProfile;
+use stairway_sim::building::Building;
+use stairway_sim::{SimConfig, Simulation};
 use zenoh::{Session, Wait};
 
-fn free_port() -> u16 {
+pub(crate) fn free_port() -> u16 {
     TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("a free port")
 }
 
-fn endpoint(port: u16) -> String {
+pub(crate) fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
 }
 
 /// A router on loopback, as `zenohd` would be.
-fn router(port: u16) -> Session {
+pub(crate) fn router(port: u16) -> Session {
     ZenohArgs::loopback(&[endpoint(port)], &[]).with_mode("router").open().expect("router session")
 }
 
 /// A client of the router.
-fn client(port: u16) -> Session {
+pub(crate) fn client(port: u16) -> Session {
     ZenohArgs::loopback(&[], &[endpoint(port)]).with_mode("client").open().expect("client session")
 }
 
-fn office() -> &'static Building {
-    static B: OnceLock<Building> = OnceLock::new();
-    B.get_or_init(|| building::load(Path::new("maps/two-floor-office/building.toml")).expect("office"))
+pub(crate) fn office() -> &'static Building {
+    super::common::office()
 }
 
 /// A simulated rosbag2 recording of one of the office's approaches, made once per test run.
-fn recording(route: &str) -> PathBuf {
+pub(crate) fn recording(route: &str) -> PathBuf {
     static MADE: OnceLock<std::sync::Mutex<Vec<String>>> = OnceLock::new();
     let dir = super::scratch(&format!("zenoh-{route}"));
     let made = MADE.get_or_init(Default::default);
@@ -53,36 +53,42 @@ fn recording(route: &str) -> PathBuf {
         let config = SimConfig { route: Some(route.into()), ..SimConfig::default() };
         let sim = Simulation::new(office(), config).expect("sim");
         let _ = std::fs::remove_dir_all(&dir);
-        record::write_rosbag(&sim, office(), &dir, &mut |_, _| {}).expect("bag");
+        sim_recording::write_rosbag(&sim, office(), &dir, &mut |_, _| {}).expect("bag");
         made.push(route.to_owned());
     }
     dir
 }
 
-fn spot() -> RobotProfile {
+pub(crate) fn spot() -> RobotProfile {
     RobotProfile::load(Path::new("maps/robots/spot.toml")).expect("spot")
 }
 
-fn node(port: u16, id: &str) -> Node {
+pub(crate) fn node(port: u16, id: &str) -> Node {
     let mut options = NodeOptions::new(id, spot());
-    options.namespace = Some(id.to_owned());
+    options.ros.namespace = Some(id.to_owned());
     Node::start(client(port), options).expect("node")
 }
 
-fn player(port: u16, id: &str, route: &str) -> std::thread::JoinHandle<()> {
+pub(crate) fn player(port: u16, id: &str, route: &str) -> std::thread::JoinHandle<()> {
     let dir = recording(route);
     let id = id.to_owned();
     std::thread::spawn(move || {
         let session = client(port);
-        let options = PlayOptions { rate: 1.5, namespace: Some(id.clone()), ..PlayOptions::default() };
-        let report = play(&session, &dir, &options).expect("play");
+        let options = PlayOptions { rate: 1.5, ..PlayOptions::default() };
+        let report = play(&bridge_link(&session, Some(&id)), &dir, &options).expect("play");
         assert!(report.matched, "{id}: the node's depth subscriber was not found");
         session.close().wait().expect("close");
     })
 }
 
+/// A player's link in bridge mode, its topics under `namespace`.
+pub(crate) fn bridge_link(session: &Session, namespace: Option<&str>) -> RosLink {
+    let options = RosOptions { namespace: namespace.map(str::to_owned), ..RosOptions::default() };
+    RosLink::new(session, options).expect("link").blocking()
+}
+
 /// Polls `f` until it gives `Some` or `limit` passes.
-fn within<T>(limit: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
+pub(crate) fn within<T>(limit: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
     let deadline = Instant::now() + limit;
     loop {
         if let Some(v) = f() {
@@ -95,7 +101,7 @@ fn within<T>(limit: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
     }
 }
 
-fn query<T: serde::de::DeserializeOwned>(session: &Session, key: &str) -> Option<T> {
+pub(crate) fn query<T: serde::de::DeserializeOwned>(session: &Session, key: &str) -> Option<T> {
     let replies = session.get(key).timeout(Duration::from_secs(2)).wait().ok()?;
     let reply = replies.recv().ok()?;
     let sample = reply.result().ok()?;
@@ -105,7 +111,7 @@ fn query<T: serde::de::DeserializeOwned>(session: &Session, key: &str) -> Option
     }
 }
 
-fn truth(name: &str) -> &'static stairway::building::Stair {
+pub(crate) fn truth(name: &str) -> &'static stairway_sim::building::Stair {
     office().stairs.iter().find(|s| s.name == name).expect("stairs")
 }
 
@@ -127,9 +133,10 @@ fn robots_of(s: &stairway::live::schema::FleetStairway) -> Vec<String> {
 }
 
 /// The fleet's state once it holds two stairways, the main one seen by
-/// exactly `main` and the service stair by exactly `service` (within 20 s).
+/// exactly `main` and the service stair by exactly `service` (within 60 s:
+/// three nodes' last refits and the merger's, on a loaded 2-core machine).
 fn settled(fleet: &FleetService, main: &[&str], service: &[&str]) -> Option<FleetState> {
-    within(Duration::from_secs(20), || {
+    within(Duration::from_secs(60), || {
         let s = fleet.state();
         let (m, v) = (fleet_one(&s, "main"), fleet_one(&s, "service"));
         let done = s.stairways.len() == 2
@@ -205,11 +212,11 @@ fn three_robots_share_one_map_a_late_node_learns_it_and_a_robot_that_reconnects_
     hub.close().wait().expect("close");
 }
 
-fn camera_info(stamp: Time) -> CameraInfo {
+pub(crate) fn camera_info(stamp: Time) -> CameraInfo {
     CameraInfo::pinhole(Header { stamp, frame_id: "cam".into() }, &stairway_plugin::PinholeCamera::kinect_v1())
 }
 
-fn depth_image(stamp: Time, step_extra: u32) -> Image {
+pub(crate) fn depth_image(stamp: Time, step_extra: u32) -> Image {
     let c = stairway_plugin::PinholeCamera::kinect_v1();
     let depth = stairway_plugin::DepthImage::from_fn(c.width, c.height, |_, _| 2.0);
     let mut image = Image::depth_16uc1(Header { stamp, frame_id: "cam".into() }, &depth);
@@ -273,10 +280,12 @@ fn a_python_zenoh_client_reads_a_nodes_stairways_state_and_ros_messages() {
     let node = Node::start(node_session, options).expect("node");
     let session = ZenohArgs::loopback(&[], &[endpoint(port)]).open().expect("session");
     let options = PlayOptions { rate: 2.0, ..PlayOptions::default() };
-    let report = play(&session, &recording("lobby-approach"), &options).expect("play");
+    let report = play(&bridge_link(&session, None), &recording("lobby-approach"), &options).expect("play");
     assert!(report.matched);
     within(Duration::from_secs(20), || node.state().filter(|s| !s.stairways.is_empty()))
         .unwrap_or_else(|| panic!("the node found no stairway: {:?}", node.state().map(|s| s.status)));
+    super::common::require_python("zenoh", "eclipse-zenoh");
+    super::common::require_python("rosbags", "rosbags");
     let out = std::process::Command::new("python3")
         .arg("tests/fixtures/zenoh_client.py")
         .arg(endpoint(port))
@@ -319,183 +328,6 @@ fn the_shipped_zenoh_configs_are_valid() {
     assert!(e.to_string().contains(&broken.display().to_string()), "{e}");
 }
 
-fn stairway_list(ids_and_x: &[(usize, f64)]) -> Vec<u8> {
-    let list: Vec<serde_json::Value> = ids_and_x
-        .iter()
-        .map(|&(id, x)| {
-            serde_json::json!({
-                "id": id, "observations": 50, "centroid_m": [x, 1.0, 1.0],
-                "size_m": { "height": 2.0, "width": 1.2, "depth": 3.0 },
-                "yaw_rad": 0.0, "pitch_deg": 32.0, "step_height_m": 0.175, "step_depth_m": 0.28, "step_count": 10,
-                "bottom_m": [x - 1.5, 1.0, 0.0], "top_m": [x + 1.5, 1.0, 2.0],
-                "std_error": { "step_height_m": 0.001, "step_depth_m": 0.002, "width_m": 0.02, "pitch_deg": 0.3 },
-                "converged": true
-            })
-        })
-        .collect();
-    serde_json::to_vec(&list).expect("json")
-}
-
-/// The fleet's access rules at work, whichever way sessions prove who they are:
-/// `sign_in(id)` opens the session of robot `id` (or the fleet merger, or a viewer).
-/// r1 writes its own stairways, forges r2's and the fleet's (the router drops both),
-/// and r2 still writes its own.
-fn each_robot_writes_only_its_own_keys(sign_in: impl Fn(&str) -> Session) {
-    let fleet = FleetService::start(sign_in("fleet"), FleetConfig::default()).expect("fleet");
-
-    // A viewer sees every put that the router lets through, in the order r1 sent them.
-    let viewer = sign_in("viewer");
-    let seen = viewer.declare_subscriber("stairway/**").wait().expect("subscriber");
-    // The merger's queryable answers once the router has its declarations, and a session's
-    // declarations reach the router in order: its subscriber is known by then. Without this a
-    // slow machine could let r1's puts through before the router routes them to the merger.
-    within(Duration::from_secs(10), || query::<FleetState>(&viewer, "stairway/fleet/state"))
-        .expect("the fleet merger's state never answered");
-    let r1 = sign_in("r1");
-    let put = |key: &str, bytes: Vec<u8>| {
-        let p = r1.declare_publisher(key.to_owned()).wait().expect("publisher");
-        assert!(wait_for_match(&p, Duration::from_secs(10)), "{key}: no subscriber matched");
-        p.put(bytes).wait().expect("put");
-    };
-    put("stairway/r1/stairways", stairway_list(&[(0, 5.0)]));
-    // r1 forges r2's stairways and the fleet's map: the router's access control drops both.
-    put("stairway/r2/stairways", stairway_list(&[(7, 40.0)]));
-    put("stairway/fleet/stairways", stairway_list(&[(999, 60.0)]));
-    // Then its own, which must arrive after them if they had got through.
-    put("stairway/r1/stairways", stairway_list(&[(0, 5.0), (1, 30.0)]));
-    let mut forged = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let mut barrier = false;
-    while let Ok(Some(sample)) = seen.recv_deadline(deadline) {
-        let key = sample.key_expr().as_str().to_owned();
-        let text = String::from_utf8_lossy(&sample.payload().to_bytes()).into_owned();
-        if key == "stairway/r2/stairways" || (key == "stairway/fleet/stairways" && text.contains("\"id\":999")) {
-            forged.push(key.clone());
-        }
-        if key == "stairway/r1/stairways" && text.contains("30.0") {
-            barrier = true;
-            break;
-        }
-    }
-    assert!(barrier, "r1's own update never arrived");
-    assert!(forged.is_empty(), "forged puts got through: {forged:?}");
-    let state = within(Duration::from_secs(10), || {
-        let s = fleet.state();
-        (s.stairways.len() == 2).then_some(s)
-    })
-    .unwrap_or_else(|| panic!("the fleet never took r1's update; it holds {:?}", fleet.state()));
-    assert_eq!(state.robots.keys().collect::<Vec<_>>(), ["r1"]);
-    assert!(state.stairways.iter().all(|s| s.robots.iter().all(|c| c.robot_id == "r1")));
-
-    // r2 still writes its own.
-    let r2 = sign_in("r2");
-    let p = r2.declare_publisher("stairway/r2/stairways").wait().expect("publisher");
-    assert!(wait_for_match(&p, Duration::from_secs(10)));
-    p.put(stairway_list(&[(0, 45.0)])).wait().expect("put");
-    within(Duration::from_secs(10), || fleet.state().robots.contains_key("r2").then_some(()))
-        .expect("r2's update never merged");
-    assert_eq!(fleet.state().stairways.len(), 3);
-    drop(p);
-    fleet.shutdown().expect("shutdown");
-    for s in [viewer, r1, r2] {
-        s.close().wait().expect("close");
-    }
-}
-
-#[test]
-fn only_signed_in_robots_write_and_only_their_own_keys() {
-    let port = free_port();
-    let router = ZenohArgs {
-        config: Some("maps/zenoh/secure-router.json5".into()),
-        listen: vec![endpoint(port)],
-        ..ZenohArgs::default()
-    }
-    .open()
-    .expect("secure router");
-    let sign_in = |user: &str, password: &str| {
-        ZenohArgs::loopback(&[], &[endpoint(port)]).with_mode("client").with_credentials(user, password).open()
-    };
-    each_robot_writes_only_its_own_keys(|user| sign_in(user, &format!("change-me-{user}")).expect("signed in"));
-    // No credentials, or a wrong password: no session at all.
-    assert!(ZenohArgs::loopback(&[], &[endpoint(port)]).with_mode("client").open().is_err());
-    assert!(sign_in("r2", "guess").is_err());
-    router.close().wait().expect("close");
-}
-
-/// Certificates made by the shipped script: a fleet CA with `ids`, in a fresh folder.
-#[cfg(feature = "tls")]
-fn certificates(name: &str, ids: &[&str]) -> PathBuf {
-    let dir = super::scratch(&format!("certs-{name}"));
-    let _ = std::fs::remove_dir_all(&dir);
-    let out = std::process::Command::new("maps/zenoh/make-certs.sh")
-        .arg(&dir)
-        .arg("localhost")
-        .args(ids)
-        .output()
-        .expect("run maps/zenoh/make-certs.sh (needs openssl)");
-    assert!(out.status.success(), "make-certs.sh: {}", String::from_utf8_lossy(&out.stderr));
-    dir
-}
-
-#[cfg(feature = "tls")]
-#[test]
-fn over_mutual_tls_only_robots_certified_by_the_fleet_ca_connect_and_write_their_own_keys() {
-    use stairway::live::session::TlsFiles;
-    let certs = certificates("fleet", &["r1", "r2", "fleet", "viewer"]);
-    // A stranger with its own CA, which even calls its certificate r1.
-    let rogue = certificates("rogue", &["r1"]);
-    let files = |dir: &Path, id: &str| TlsFiles {
-        ca: dir.join("ca.pem"),
-        cert: dir.join(format!("{id}.pem")),
-        key: dir.join(format!("{id}.key")),
-    };
-    let port = free_port();
-    let tls = format!("tls/127.0.0.1:{port}");
-    let router = ZenohArgs {
-        config: Some("maps/zenoh/tls-router.json5".into()),
-        listen: vec![tls.clone()],
-        tls: Some(files(&certs, "router")),
-        ..ZenohArgs::default()
-    }
-    .open()
-    .expect("TLS router");
-    let connect = |tls_files: Option<TlsFiles>| {
-        let args = ZenohArgs::loopback(&[], std::slice::from_ref(&tls)).with_mode("client");
-        match tls_files {
-            Some(f) => args.with_tls(f),
-            None => args,
-        }
-        .open()
-    };
-    each_robot_writes_only_its_own_keys(|id| connect(Some(files(&certs, id))).expect("certified session"));
-
-    // The stranger's r1, signed by another CA: no session.
-    assert!(connect(Some(files(&rogue, "r1"))).is_err(), "a certificate of another CA was accepted");
-    // A real r1 certificate, but trusting only the stranger's CA: it refuses the router.
-    let mistrusting = TlsFiles { ca: rogue.join("ca.pem"), ..files(&certs, "r1") };
-    assert!(connect(Some(mistrusting)).is_err(), "the client accepted a router its CA did not sign");
-    // No certificate at all: the router asks for one (mutual TLS), so no session.
-    let no_cert =
-        ZenohArgs::loopback(&[], std::slice::from_ref(&tls)).with_mode("client").open().map(|s| s.close().wait());
-    assert!(no_cert.is_err(), "a TLS client without a certificate got a session");
-    // Plain TCP to the TLS port: no session either.
-    assert!(client_of(&endpoint(port)).is_err());
-    // A file that is not a certificate: an error naming it, before any connection.
-    let bogus = certs.join("r1.key.txt");
-    std::fs::write(&bogus, "not a certificate").expect("write");
-    let e = connect(Some(TlsFiles { cert: bogus.clone(), ..files(&certs, "r1") })).expect_err("refused");
-    assert!(e.to_string().contains(&bogus.display().to_string()), "{e}");
-    router.close().wait().expect("close");
-    let _ = std::fs::remove_dir_all(certs);
-    let _ = std::fs::remove_dir_all(rogue);
-}
-
-/// A client session to `endpoint`, or why there is none.
-#[cfg(feature = "tls")]
-fn client_of(endpoint: &str) -> anyhow::Result<Session> {
-    ZenohArgs::loopback(&[], &[endpoint.to_owned()]).with_mode("client").open()
-}
-
 /// A peer session connected to `port`, retried while the node there starts.
 fn connect_when_up(port: u16) -> Session {
     let deadline = Instant::now() + Duration::from_secs(30);
@@ -511,7 +343,7 @@ fn connect_when_up(port: u16) -> Session {
 }
 
 fn spawn_node(port: u16, snapshot: &Path) -> std::process::Child {
-    std::process::Command::new(env!("CARGO_BIN_EXE_stairway"))
+    super::common::stairway_command()
         .args(["node", "--robot", "maps/robots/spot.toml", "--robot-id", "k1", "--no-multicast", "--mode", "peer"])
         .args(["--listen", &endpoint(port), "--snapshot-period", "0.5", "--snapshot"])
         .arg(snapshot)
@@ -538,26 +370,11 @@ fn a_killed_node_restarts_from_its_last_whole_snapshot_and_sigterm_stops_it_clea
         let session = session.clone();
         // Half speed: 20 s of input, so the kill lands mid-run even on a loaded machine.
         let options = PlayOptions { rate: 0.5, ..PlayOptions::default() };
-        std::thread::spawn(move || play(&session, &bag, &options).map(|r| r.images))
+        std::thread::spawn(move || play(&bridge_link(&session, None), &bag, &options).map(|r| r.images))
     };
     // Read the snapshot over and over while the node writes it: it is always whole.
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let reader = {
-        let (snap, stop) = (snap.clone(), stop.clone());
-        std::thread::spawn(move || {
-            let mut reads = 0;
-            while !stop.load(std::sync::atomic::Ordering::SeqCst) {
-                if snap.exists() {
-                    if let Err(e) = snapshot::read(&snap) {
-                        panic!("a half-written snapshot: {e}");
-                    }
-                    reads += 1;
-                }
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            reads
-        })
-    };
+    let reader = read_while_written(snap.clone(), stop.clone());
     // Kill it mid-run, once a snapshot holds a stairway seen a while.
     let stored = within(Duration::from_secs(60), || {
         let s = snapshot::read(&snap).ok()?;
@@ -573,17 +390,7 @@ fn a_killed_node_restarts_from_its_last_whole_snapshot_and_sigterm_stops_it_clea
     assert!(reads > 10, "only {reads} reads");
     let last = snapshot::read(&snap).expect("the last snapshot is whole");
     assert!(last.saved_s >= stored.saved_s && last.saved_s <= killed_at);
-    // Every stairway published before the last snapshot was written.
-    let mut before = std::collections::BTreeSet::new();
-    while let Ok(Some(sample)) = published.try_recv() {
-        let list: Vec<stairway::live::schema::StairwayReport> =
-            serde_json::from_slice(&sample.payload().to_bytes()).expect("stairways");
-        let t = sample.timestamp().map(|t| t.get_time().to_system_time());
-        let at = t.and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map(|d| d.as_secs_f64());
-        if at.is_some_and(|at| at < last.saved_s) || at.is_none() {
-            before.extend(list.iter().map(|s| s.id));
-        }
-    }
+    let before = published_before(&published, last.saved_s);
     let _ = player.join();
     session.close().wait().expect("close");
 
@@ -606,35 +413,74 @@ fn a_killed_node_restarts_from_its_last_whole_snapshot_and_sigterm_stops_it_clea
     }
     session.close().wait().expect("close");
 
-    // SIGTERM: a clean stop, a final snapshot, exit code 0.
+    sigterm_stops_with_a_final_snapshot(node, &snap, last.saved_s);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Reads the snapshot over and over until `stop`, panicking on one that is
+/// not whole; the count of reads.
+fn read_while_written(
+    snap: PathBuf,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<usize> {
+    std::thread::spawn(move || {
+        let mut reads = 0;
+        while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+            if snap.exists() {
+                if let Err(e) = stairway::live::snapshot::read(&snap) {
+                    panic!("a half-written snapshot: {e}");
+                }
+                reads += 1;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        reads
+    })
+}
+
+/// The ids of every stairway published before `saved_s` (or with no time stamp).
+fn published_before(
+    published: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    saved_s: f64,
+) -> std::collections::BTreeSet<usize> {
+    let mut before = std::collections::BTreeSet::new();
+    while let Ok(Some(sample)) = published.try_recv() {
+        let list: Vec<stairway::live::schema::StairwayReport> =
+            serde_json::from_slice(&sample.payload().to_bytes()).expect("stairways");
+        let t = sample.timestamp().map(|t| t.get_time().to_system_time());
+        let at = t.and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map(|d| d.as_secs_f64());
+        if at.is_some_and(|at| at < saved_s) || at.is_none() {
+            before.extend(list.iter().map(|s| s.id));
+        }
+    }
+    before
+}
+
+/// SIGTERM: a clean stop, a final snapshot no older than `last_saved_s`, exit code 0.
+fn sigterm_stops_with_a_final_snapshot(node: std::process::Child, snap: &Path, last_saved_s: f64) {
     let status = std::process::Command::new("kill").args(["-TERM", &node.id().to_string()]).status().expect("kill");
     assert!(status.success());
     let out = node.wait_with_output().expect("wait");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "exit {:?}\n{stdout}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("stopped"), "{stdout}");
-    let after = snapshot::read(&snap).expect("the final snapshot is whole");
-    assert!(after.saved_s >= last.saved_s);
-    let _ = std::fs::remove_dir_all(&dir);
+    let after = stairway::live::snapshot::read(snap).expect("the final snapshot is whole");
+    assert!(after.saved_s >= last_saved_s);
 }
 
-#[test]
-fn bad_frames_intrinsics_and_poses_are_skipped_by_reason_and_change_no_model() {
-    use stairway::ros::bag::McapMessages;
-    let port = free_port();
-    let hub = router(port);
-    let mut options = NodeOptions::new("b1", spot());
-    options.status_period = Duration::from_millis(20);
-    let node = Node::start(client(port), options).expect("node");
-    let feeder = client(port);
-    let mut messages = McapMessages::open(&recording("lobby-approach")).expect("bag");
-    let mut publishers = std::collections::HashMap::new();
-    let done = |n: &Node| n.state().map_or(0, |s| s.status.frames_processed + s.status.skipped.values().sum::<u64>());
-    let mut sent = 0u64;
-    let mut last: Option<(u64, Vec<u8>, Vec<u8>)> = None; // stamp, tf, depth of the last frame
-    let mut put = |topic: &str, bytes: Vec<u8>| {
-        let p = publishers.entry(topic.to_owned()).or_insert_with(|| {
-            let p = feeder
+/// Puts messages on the node's input keys and waits for the node to take each frame.
+struct Feeder<'a> {
+    node: &'a Node,
+    session: Session,
+    publishers: std::collections::HashMap<String, zenoh::pubsub::Publisher<'static>>,
+    sent: u64,
+}
+
+impl Feeder<'_> {
+    fn put(&mut self, topic: &str, bytes: Vec<u8>) {
+        let session = &self.session;
+        let p = self.publishers.entry(topic.to_owned()).or_insert_with(|| {
+            let p = session
                 .declare_publisher(topic_key(None, topic))
                 .congestion_control(zenoh::qos::CongestionControl::Block)
                 .wait()
@@ -643,31 +489,70 @@ fn bad_frames_intrinsics_and_poses_are_skipped_by_reason_and_change_no_model() {
             p
         });
         p.put(bytes).wait().expect("put");
-    };
-    // The first 200 frames, one at a time: the node models the main stairway.
-    let mut tf = Vec::new();
-    while let Some(m) = messages.next_message() {
-        match m.channel.topic.as_str() {
-            "/tf" => tf = m.data.clone(),
-            "/camera/depth/image_raw" => {
-                last = Some((m.log_time_ns, tf.clone(), m.data.clone()));
-                sent += 1;
-            }
-            _ => {}
-        }
-        put(&m.channel.topic, m.data);
-        if m.channel.topic == "/camera/depth/image_raw" {
-            within(Duration::from_secs(10), || (done(&node) == sent).then_some(()))
-                .unwrap_or_else(|| panic!("frame {sent} not taken: {:?}", node.state().map(|s| s.status)));
-            if sent == 200 {
-                break;
-            }
-        }
     }
+
+    /// Waits until the node has taken every frame sent (processed or skipped).
+    fn taken(&self) -> stairway::live::schema::Status {
+        within(Duration::from_secs(10), || {
+            let s = self.node.state()?.status;
+            (s.frames_processed + s.skipped.values().sum::<u64>() == self.sent).then_some(s)
+        })
+        .unwrap_or_else(|| panic!("frame {} not taken: {:?}", self.sent, self.node.state().map(|s| s.status)))
+    }
+
+    /// The first `frames` frames of the lobby recording, one at a time; the
+    /// last one's stamp, TF and depth messages.
+    fn first_frames(&mut self, frames: u64) -> (u64, Vec<u8>, Vec<u8>) {
+        let mut messages = stairway::input::bag::McapMessages::open(&recording("lobby-approach")).expect("bag");
+        let (mut tf, mut last) = (Vec::new(), None);
+        while let Some(m) = messages.next_message() {
+            let depth = m.channel.topic == "/camera/depth/image_raw";
+            match m.channel.topic.as_str() {
+                "/tf" => tf = m.data.clone(),
+                "/camera/depth/image_raw" => last = Some((m.log_time_ns, tf.clone(), m.data.clone())),
+                _ => {}
+            }
+            self.put(&m.channel.topic, m.data);
+            if depth {
+                self.sent += 1;
+                self.taken();
+                if self.sent == frames {
+                    break;
+                }
+            }
+        }
+        last.expect("frames")
+    }
+
+    /// Sends one frame (after its TF and camera info, when given) and
+    /// checks that the node skipped it for `reason`.
+    fn expect(&mut self, reason: &str, tf: Option<Vec<u8>>, info: Option<Vec<u8>>, depth: Vec<u8>) {
+        if let Some(tf) = tf {
+            self.put("/tf", tf);
+        }
+        if let Some(info) = info {
+            self.put("/camera/depth/camera_info", info);
+        }
+        self.put("/camera/depth/image_raw", depth);
+        self.sent += 1;
+        let s = self.taken();
+        assert!(s.skipped.get(reason).copied().unwrap_or(0) >= 1, "{reason}: {:?}", s.skipped);
+    }
+}
+
+#[test]
+fn bad_frames_intrinsics_and_poses_are_skipped_by_reason_and_change_no_model() {
+    let port = free_port();
+    let hub = router(port);
+    let mut options = NodeOptions::new("b1", spot());
+    options.status_period = Duration::from_millis(20);
+    let node = Node::start(client(port), options).expect("node");
+    let mut feeder = Feeder { node: &node, session: client(port), publishers: Default::default(), sent: 0 };
+    // The first 200 frames, one at a time: the node models the main stairway.
+    let (stamp_ns, tf_bytes, depth_bytes) = feeder.first_frames(200);
     let before = within(Duration::from_secs(10), || node.state().filter(|s| !s.stairways.is_empty()))
         .expect("a stairway from 200 frames")
         .stairways;
-    let (stamp_ns, tf_bytes, depth_bytes) = last.expect("frames");
     let image: Image = msgs::decode(types::IMAGE, &depth_bytes).expect("image");
     let tf_msg: TfMessage = msgs::decode(types::TF, &tf_bytes).expect("tf");
     let at = |k: u64| Time::from_seconds((stamp_ns + k * 33_000_000) as f64 * 1e-9);
@@ -686,22 +571,6 @@ fn bad_frames_intrinsics_and_poses_are_skipped_by_reason_and_change_no_model() {
         }
         msgs::encode(types::TF, &m).expect("encode")
     };
-    let mut expect = |reason: &str, tf: Option<Vec<u8>>, info: Option<Vec<u8>>, depth: Vec<u8>| {
-        if let Some(tf) = tf {
-            put("/tf", tf);
-        }
-        if let Some(info) = info {
-            put("/camera/depth/camera_info", info);
-        }
-        put("/camera/depth/image_raw", depth);
-        sent += 1;
-        let s = within(Duration::from_secs(10), || {
-            let s = node.state()?.status;
-            (s.frames_processed + s.skipped.values().sum::<u64>() == sent).then_some(s)
-        })
-        .unwrap_or_else(|| panic!("{reason}: not taken"));
-        assert!(s.skipped.get(reason).copied().unwrap_or(0) >= 1, "{reason}: {:?}", s.skipped);
-    };
     // Depth all NaN, all negative, all infinite (32FC1), all zero (16UC1).
     for (k, value) in [f32::NAN, -1.0, f32::INFINITY].into_iter().enumerate() {
         let mut i = image.clone();
@@ -709,11 +578,11 @@ fn bad_frames_intrinsics_and_poses_are_skipped_by_reason_and_change_no_model() {
         i.step = i.width * 4;
         i.data = (0..i.width * i.height).flat_map(|_| value.to_le_bytes()).collect();
         let t = at(k as u64 + 1);
-        expect("no_depth", Some(tf_at(t, 0.0)), None, frame_at(t, &i));
+        feeder.expect("no_depth", Some(tf_at(t, 0.0)), None, frame_at(t, &i));
     }
     let mut zero = image.clone();
     zero.data.iter_mut().for_each(|b| *b = 0);
-    expect("no_depth", Some(tf_at(at(4), 0.0)), None, frame_at(at(4), &zero));
+    feeder.expect("no_depth", Some(tf_at(at(4), 0.0)), None, frame_at(at(4), &zero));
     // Intrinsics zero, negative, NaN, absurd: refused by name; then good ones again.
     let info_of = |fx: f64| {
         let mut i = camera_info(at(5));
@@ -722,17 +591,17 @@ fn bad_frames_intrinsics_and_poses_are_skipped_by_reason_and_change_no_model() {
     };
     for (k, fx) in [0.0, -580.0, f64::NAN, 1e9].into_iter().enumerate() {
         let t = at(5 + k as u64);
-        expect("bad_camera_info", Some(tf_at(t, 0.0)), Some(info_of(fx)), frame_at(t, &image));
+        feeder.expect("bad_camera_info", Some(tf_at(t, 0.0)), Some(info_of(fx)), frame_at(t, &image));
     }
     let good_info = msgs::encode(types::CAMERA_INFO, &camera_info(at(9))).expect("encode");
     // Time going backwards, a teleport of 10 m, no pose at all.
-    expect("time_backwards", None, Some(good_info), frame_at(at(0), &image));
-    expect("pose_jump", Some(tf_at(at(10), 10.0)), None, frame_at(at(10), &image));
-    expect("no_pose", None, None, frame_at(at(1000), &image));
+    feeder.expect("time_backwards", None, Some(good_info), frame_at(at(0), &image));
+    feeder.expect("pose_jump", Some(tf_at(at(10), 10.0)), None, frame_at(at(10), &image));
+    feeder.expect("no_pose", None, None, frame_at(at(1000), &image));
     // The model is what it was.
     let after = node.state().expect("state").stairways;
     assert_eq!(after, before, "a bad frame changed a model");
+    feeder.session.close().wait().expect("close");
     node.shutdown().expect("shutdown");
-    feeder.close().wait().expect("close");
     hub.close().wait().expect("close");
 }

@@ -25,6 +25,7 @@ pub use detect::{DetectorConfig, EdgeObservation, Rejection, StairEdgeDetector};
 pub mod map;
 pub mod mapper;
 pub mod model;
+pub mod simd;
 
 /// Serde helper: a float that JSON wrote as `null` (JSON has no NaN, and
 /// serde_json writes NaN and infinities as `null`) reads back as NaN, so
@@ -38,5 +39,6 @@ pub use map::{
     CellIndex, ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
 };
 pub use mapper::{detect_frame, FrameOutcome, MapperConfig, MapperError, MapperSnapshot, StairwayMapper};
-pub use model::{ModelConfig, StairwayModel, StairwayTracker, StdErrors, TrackerState};
+pub use model::{BoxSize, ModelConfig, Parameters, StairwayModel, StairwayTracker, StdErrors, TrackerState};
 pub use octomap_sys::{self as octomap, OccupancyTree};
+pub use simd::SimdPath;

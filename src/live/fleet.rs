@@ -24,7 +24,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use super::schema::{Contributor, FleetStairway, FleetState, StairwayReport};
-use crate::pipeline::{ReportStdErrors, Size};
+use crate::report::{ReportStdErrors, Size};
 
 /// How stairways are matched.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -22,6 +22,9 @@ pub mod keys;
 pub mod node;
 #[cfg(feature = "zenoh")]
 pub mod player;
+pub mod rmw_zenoh;
+#[cfg(feature = "zenoh")]
+pub mod ros_link;
 pub mod ros_out;
 pub mod schema;
 #[cfg(feature = "zenoh")]

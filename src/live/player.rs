@@ -1,7 +1,9 @@
-//! Plays a recording (MCAP or a rosbag2 folder) into Zenoh: each recorded
-//! topic on its own key (the topic without its leading slash, under an
-//! optional namespace), the raw CDR unchanged, so a node with its
-//! defaults can be driven from recordings as from a robot's bridge.
+//! Plays a recording (MCAP or a rosbag2 folder) into Zenoh as a ROS 2
+//! publisher would: each recorded topic on its own key in the link's
+//! convention (the bridge's, or rmw_zenoh's with the type hash of the
+//! recorded schema and an attachment on every sample), the raw CDR
+//! unchanged, so a node with its defaults can be driven from recordings as
+//! from a robot.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -9,11 +11,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 use zenoh::pubsub::Publisher;
-use zenoh::qos::CongestionControl;
-use zenoh::{Session, Wait};
+use zenoh::Wait;
 
-use super::keys::topic_key;
-use crate::ros::bag::{BagError, McapMessages};
+use super::rmw_zenoh::Qos;
+use super::ros_link::{hash_with, RosLink, RosPublisher};
+use super::session::wait_for_matching;
+use crate::input::bag::{BagError, McapMessages};
 use crate::ros::msgs::types;
 
 /// How to play.
@@ -22,8 +25,6 @@ pub struct PlayOptions {
     /// Speed: 1 the recorded speed, 2 twice as fast; 0 as fast as the
     /// transport takes it (publishers block rather than drop).
     pub rate: f64,
-    /// Bridge namespace to put the topics under.
-    pub namespace: Option<String>,
     /// How long to wait for a subscriber to the depth images before
     /// playing (so a node started at the same time misses nothing).
     pub wait_for_subscriber: Duration,
@@ -34,12 +35,7 @@ pub struct PlayOptions {
 
 impl Default for PlayOptions {
     fn default() -> Self {
-        Self {
-            rate: 1.0,
-            namespace: None,
-            wait_for_subscriber: Duration::from_secs(10),
-            latch_period: Duration::from_secs(1),
-        }
+        Self { rate: 1.0, wait_for_subscriber: Duration::from_secs(10), latch_period: Duration::from_secs(1) }
     }
 }
 
@@ -56,32 +52,33 @@ pub struct PlayReport {
     pub matched: bool,
 }
 
-/// Plays `path` into `session`. A cut or corrupt file plays up to the
+/// Plays `path` through `link` (whose publishers should block, not drop: [`RosLink::blocking`]). A cut or corrupt file plays up to the
 /// break and then fails with what was lost.
-pub fn play(session: &Session, path: &Path, options: &PlayOptions) -> Result<PlayReport> {
+pub fn play(link: &RosLink, path: &Path, options: &PlayOptions) -> Result<PlayReport> {
     let mut messages = McapMessages::open(path)?;
-    let mut publishers: HashMap<String, Publisher<'static>> = HashMap::new();
-    let mut latched: HashMap<String, Vec<u8>> = HashMap::new();
+    let mut publishers: HashMap<String, RosPublisher> = HashMap::new();
+    let mut latched: HashMap<String, (Vec<u8>, i64)> = HashMap::new();
     let mut report = PlayReport::default();
     let started = Instant::now();
     let mut clock: Option<(u64, Instant)> = None;
     let mut last_latch = Instant::now();
+    let distro = link.options().distro;
     while let Some(m) = messages.next_message() {
         if !m.channel.cdr {
             continue;
         }
-        let key = topic_key(options.namespace.as_deref(), &m.channel.topic);
-        if !publishers.contains_key(&key) {
-            let p = session
-                .declare_publisher(key.clone())
-                .congestion_control(CongestionControl::Block)
-                .wait()
-                .map_err(|e| anyhow!("{key}: {e}"))?;
-            if m.channel.type_name == types::IMAGE && !report.matched {
-                report.matched = wait_for_match(&p, options.wait_for_subscriber);
+        let topic = m.channel.topic.clone();
+        let is_static = topic.trim_start_matches('/') == "tf_static";
+        if !publishers.contains_key(&topic) {
+            let c = &m.channel;
+            let hash = hash_with(distro, &c.type_name, Some(&c.definition))?;
+            let qos = if is_static { Qos::latched() } else { Qos::default() };
+            let p = link.publisher_hashed(&topic, &c.type_name, &hash, qos)?;
+            if c.type_name == types::IMAGE && !report.matched {
+                report.matched = p.wait_for_match(options.wait_for_subscriber);
                 clock = None;
             }
-            publishers.insert(key.clone(), p);
+            publishers.insert(topic.clone(), p);
         }
         if options.rate > 0.0 {
             let (t0, w0) = *clock.get_or_insert((m.log_time_ns, Instant::now()));
@@ -90,21 +87,21 @@ pub fn play(session: &Session, path: &Path, options: &PlayOptions) -> Result<Pla
                 std::thread::sleep(wait);
             }
         }
-        if m.channel.topic.trim_start_matches('/') == "tf_static" {
-            latched.insert(key.clone(), m.data.clone());
+        let stamp_ns = i64::try_from(m.log_time_ns).unwrap_or(i64::MAX);
+        if is_static {
+            latched.insert(topic.clone(), (m.data.clone(), stamp_ns));
         }
         if last_latch.elapsed() >= options.latch_period {
             last_latch = Instant::now();
-            for (k, data) in &latched {
-                if let Some(p) = publishers.get(k) {
-                    p.put(data.clone()).wait().map_err(|e| anyhow!("{k}: {e}"))?;
+            for (t, (data, stamp)) in &latched {
+                if let Some(p) = publishers.get(t) {
+                    p.put(data.clone(), *stamp)?;
                 }
             }
         }
-        if let Some(p) = publishers.get(&key) {
-            p.put(m.data).wait().map_err(|e| anyhow!("{key}: {e}"))?;
-        }
-        *report.by_key.entry(key).or_default() += 1;
+        let Some(p) = publishers.get(&topic) else { continue };
+        p.put(m.data, stamp_ns)?;
+        *report.by_key.entry(p.key()).or_default() += 1;
         report.images += usize::from(m.channel.type_name == types::IMAGE);
     }
     report.seconds = started.elapsed().as_secs_f64();
@@ -123,18 +120,6 @@ pub fn play(session: &Session, path: &Path, options: &PlayOptions) -> Result<Pla
 /// Waits (bounded) until `publisher` has a matching subscriber, on
 /// Zenoh's matching listener (no polling).
 pub fn wait_for_match(publisher: &Publisher<'_>, timeout: Duration) -> bool {
-    let deadline = Instant::now() + timeout;
-    let Ok(listener) = publisher.matching_listener().wait() else {
-        return false;
-    };
-    if publisher.matching_status().wait().is_ok_and(|s| s.matching()) {
-        return true;
-    }
-    loop {
-        match listener.recv_deadline(deadline) {
-            Ok(Some(status)) if status.matching() => return true,
-            Ok(Some(_)) => continue,
-            _ => return false,
-        }
-    }
+    let matching_now = || publisher.matching_status().wait().is_ok_and(|s| s.matching());
+    wait_for_matching(publisher.matching_listener(), matching_now, timeout)
 }

@@ -61,7 +61,7 @@ pub fn costmap_msg(grid: &OccupancyGrid, costmap: &Costmap, frame_id: &str, stam
 }
 
 fn pose(p: [f64; 3], q: UnitQuaternion<f64>) -> Pose {
-    Pose { position: V3 { x: p[0], y: p[1], z: p[2] }, orientation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w } }
+    Pose { position: V3::from(p), orientation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w } }
 }
 
 /// Per stairway, in namespace `stairway`: its box, its plane (a thin box
@@ -78,7 +78,7 @@ pub fn markers(findings: &Findings, robot: &str, stamp: Time) -> MarkerArray {
             let [r, g, b] = drawing.rgb();
             ColorRgba { r, g, b, a }
         };
-        let [h, w, d] = m.size_m;
+        let (h, w, d) = (m.size_m.height, m.size_m.width, m.size_m.depth);
         let id = (m.id as i32).saturating_mul(4);
         let cube = |id: i32, p: Pose, scale: V3, color: ColorRgba| Marker {
             id,
@@ -96,7 +96,7 @@ pub fn markers(findings: &Findings, robot: &str, stamp: Time) -> MarkerArray {
             pose: pose([0.0; 3], UnitQuaternion::identity()),
             scale: V3 { x: 0.03, ..V3::default() },
             color: colour(1.0),
-            points: m.edges_m.iter().flat_map(|e| e.map(|p| V3 { x: p[0], y: p[1], z: p[2] })).collect(),
+            points: m.edges_m.iter().flat_map(|e| e.map(V3::from)).collect(),
             ..base.clone()
         });
         markers.push(Marker {

@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use stairway_plugin::Portal;
 
-pub use crate::pipeline::StairwayReport;
+pub use crate::report::StairwayReport;
 
 /// A node's counters and rates (`stairway/<id>/status`, once a second).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

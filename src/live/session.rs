@@ -4,6 +4,38 @@ use std::path::PathBuf;
 
 use anyhow::{anyhow, Context, Result};
 
+/// A Zenoh error as an `anyhow` one (zenoh's is a boxed error that
+/// `anyhow` does not take with `?`).
+pub fn zenoh_error(e: zenoh::Error) -> anyhow::Error {
+    anyhow!("{e}")
+}
+
+/// Waits (bounded) until a publisher has a matching subscriber, on Zenoh's
+/// matching listener (no polling). `listener` is the publisher's matching
+/// listener; it is declared before `matching_now` is asked, so that no
+/// match is missed between the two.
+pub fn wait_for_matching(
+    listener: zenoh::matching::MatchingListenerBuilder<'_, zenoh::handlers::DefaultHandler>,
+    matching_now: impl FnOnce() -> bool,
+    timeout: std::time::Duration,
+) -> bool {
+    use zenoh::Wait;
+    let deadline = std::time::Instant::now() + timeout;
+    let Ok(listener) = listener.wait() else {
+        return false;
+    };
+    if matching_now() {
+        return true;
+    }
+    loop {
+        match listener.recv_deadline(deadline) {
+            Ok(Some(status)) if status.matching() => return true,
+            Ok(Some(_)) => continue,
+            _ => return false,
+        }
+    }
+}
+
 /// How to reach the other peers.
 #[derive(Clone, Debug, Default)]
 pub struct ZenohArgs {

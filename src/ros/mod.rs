@@ -1,6 +1,8 @@
-//! ROS 2 recordings: messages in CDR, the TF tree, MCAP in the rosbag2 layout.
+//! ROS 2 messages in CDR, their type hashes (REP-2011), and the rosbag2
+//! (MCAP) writer. The readers of
+//! recordings and of the TF tree are in [`crate::input`].
 
-pub mod bag;
 pub mod bag_writer;
 pub mod msgs;
-pub mod tf;
+pub mod stairway_msgs;
+pub mod type_hash;

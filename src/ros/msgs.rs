@@ -148,6 +148,12 @@ pub struct Vector3 {
     pub z: f64,
 }
 
+impl From<[f64; 3]> for Vector3 {
+    fn from([x, y, z]: [f64; 3]) -> Self {
+        Self { x, y, z }
+    }
+}
+
 /// `geometry_msgs/msg/Quaternion`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Quaternion {
@@ -557,10 +563,10 @@ pub mod types {
 
 const SEPARATOR: &str = "================================================================================\n";
 
-const TIME: &str = "int32 sec\nuint32 nanosec\n";
-const HEADER: &str = "builtin_interfaces/Time stamp\nstring frame_id\n";
+pub(crate) const TIME: &str = "int32 sec\nuint32 nanosec\n";
+pub(crate) const HEADER: &str = "builtin_interfaces/Time stamp\nstring frame_id\n";
 
-fn with_deps(main: &str, deps: &[(&str, &str)]) -> String {
+pub(crate) fn with_deps(main: &str, deps: &[(&str, &str)]) -> String {
     let mut out = main.to_owned();
     for (name, text) in deps {
         out.push_str(SEPARATOR);
@@ -593,9 +599,50 @@ pub fn definition(type_name: &str) -> Option<String> {
                 ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"),
             ],
         ),
+        types::OCCUPANCY_GRID => with_deps(
+            "std_msgs/Header header\nMapMetaData info\nint8[] data\n",
+            &[
+                header[0],
+                header[1],
+                ("nav_msgs/MapMetaData", "builtin_interfaces/Time map_load_time\nfloat32 resolution\nuint32 width\nuint32 height\ngeometry_msgs/Pose origin\n"),
+                POSE,
+                POINT,
+                QUATERNION,
+            ],
+        ),
+        types::MARKER_ARRAY => with_deps(
+            "Marker[] markers\n",
+            &[
+                ("visualization_msgs/Marker", MARKER),
+                header[0],
+                header[1],
+                POSE,
+                POINT,
+                QUATERNION,
+                ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
+                ("std_msgs/ColorRGBA", "float32 r\nfloat32 g\nfloat32 b\nfloat32 a\n"),
+                ("builtin_interfaces/Duration", "int32 sec\nuint32 nanosec\n"),
+                ("sensor_msgs/CompressedImage", "std_msgs/Header header\nstring format\nuint8[] data\n"),
+                ("visualization_msgs/UVCoordinate", "float32 u\nfloat32 v\n"),
+                ("visualization_msgs/MeshFile", "string filename\nuint8[] data\n"),
+            ],
+        ),
         _ => return None,
     })
 }
+
+const POSE: (&str, &str) = ("geometry_msgs/Pose", "Point position\nQuaternion orientation\n");
+pub(crate) const POINT: (&str, &str) = ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n");
+const QUATERNION: (&str, &str) = ("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n");
+
+/// `visualization_msgs/msg/Marker` as ROS 2 Jazzy defines it (its constants
+/// left out: they are no fields, and neither the wire nor the hash sees them).
+const MARKER: &str = "std_msgs/Header header\nstring ns\nint32 id\nint32 type\nint32 action\n\
+geometry_msgs/Pose pose\ngeometry_msgs/Vector3 scale\nstd_msgs/ColorRGBA color\n\
+builtin_interfaces/Duration lifetime\nbool frame_locked\ngeometry_msgs/Point[] points\n\
+std_msgs/ColorRGBA[] colors\nstring texture_resource\nsensor_msgs/CompressedImage texture\n\
+UVCoordinate[] uv_coordinates\nstring text\nstring mesh_resource\nMeshFile mesh_file\n\
+bool mesh_use_embedded_materials\n";
 
 #[cfg(test)]
 mod tests {

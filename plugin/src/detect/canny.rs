@@ -88,21 +88,6 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
     let ring_d = aligned(ring_d, 4 * w + 2 * PAD);
     let ring_m = aligned(ring_m, 4 * w + 2 * PAD);
     let row = |k: usize| k * w..(k + 1) * w;
-    // Row k of a ring of four w-wide rows, and rows v - 1, v and v + 1 of one.
-    // The rings are padded (PAD) at both ends, so that a row with a column
-    // either side of it (`wide`) is in the buffer.
-    fn ring_row(w: usize, k: usize) -> std::ops::Range<usize> {
-        PAD + k % 4 * w..PAD + (k % 4 + 1) * w
-    }
-    fn wide(ring: &[f32], w: usize, v: usize) -> [&[f32]; 3] {
-        [v - 1, v, v + 1].map(|k| {
-            let row = ring_row(w, k);
-            &ring[row.start - 1..row.end + 1]
-        })
-    }
-    fn three(ring: &[f32], w: usize, v: usize) -> [&[f32]; 3] {
-        [v - 1, v, v + 1].map(|k| &ring[ring_row(w, k)])
-    }
     let slot = |k: usize| ring_row(w, k);
     ring_d[slot(0)].fill(f32::NAN);
     ring_m[slot(0)].fill(0.0);
@@ -115,17 +100,8 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
             smooth[smoothed.clone()].fill(f32::NAN);
             holes[row(s)].fill(1);
         } else {
-            // The horizontal pass runs R rows ahead of the smoothed row.
-            let first = if s == R { 0 } else { s + R };
-            for r in first..=s + R {
-                let ring = row(r % 5);
-                let (num, counts) = (&mut numerator[ring.clone()], &mut count[ring]);
-                horizontal_row(&depth[row(r)], (num, counts), (row_value, valid));
-            }
-            let nums: [&[f32]; 5] = std::array::from_fn(|t| &numerator[row((s + t - R) % 5)]);
-            let counts: [&[u16]; 5] = std::array::from_fn(|t| &count[row((s + t - R) % 5)]);
-            sum_counts(counts, total);
-            vertical_row(nums, total, &mut smooth[smoothed.clone()]);
+            let rings = (&mut *numerator, &mut *count);
+            smooth_row(depth, (w, s), rings, (row_value, valid), total, &mut smooth[smoothed.clone()]);
             // A hole where the smoothed value is NaN: with less than half the weight.
             for (hole, &n) in holes[row(s)].iter_mut().zip(total.iter()) {
                 *hole = u8::from(n < 128);
@@ -156,6 +132,56 @@ pub fn filter(depth: &[f32], w: usize, h: usize, scratch: &mut FilterScratch, ou
     rows.row(h - 3, three(ring_d, w, h - 3), three(ring_m, w, h - 3));
     ring_m[slot(h - 1)].fill(0.0);
     rows.row(h - 2, three(ring_d, w, h - 2), three(ring_m, w, h - 2));
+}
+
+/// Row `k` of a ring of four w-wide rows. The rings are padded ([`PAD`]) at
+/// both ends, so that a row with a column either side of it ([`wide`]) is
+/// in the buffer.
+#[inline(always)]
+fn ring_row(w: usize, k: usize) -> std::ops::Range<usize> {
+    PAD + k % 4 * w..PAD + (k % 4 + 1) * w
+}
+
+/// Rows `v - 1`, `v` and `v + 1` of a ring, each with a column either side.
+#[inline(always)]
+fn wide(ring: &[f32], w: usize, v: usize) -> [&[f32]; 3] {
+    [v - 1, v, v + 1].map(|k| {
+        let row = ring_row(w, k);
+        &ring[row.start - 1..row.end + 1]
+    })
+}
+
+/// Rows `v - 1`, `v` and `v + 1` of a ring.
+#[inline(always)]
+fn three(ring: &[f32], w: usize, v: usize) -> [&[f32]; 3] {
+    [v - 1, v, v + 1].map(|k| &ring[ring_row(w, k)])
+}
+
+/// Smoothed row `s` (`R <= s < h - R`) of the `w`-wide `depth` into `out`,
+/// with each column's weight in `total`. The horizontal pass runs R rows
+/// ahead of the smoothed row, into the five-row rings `(numerator, count)`;
+/// the first smoothed row fills them from row 0.
+#[inline(always)]
+fn smooth_row(
+    depth: &[f32],
+    (w, s): (usize, usize),
+    (numerator, count): (&mut [f32], &mut [u16]),
+    scratch: (&mut [f32], &mut [u16]),
+    total: &mut [u16],
+    out: &mut [f32],
+) {
+    let row = |k: usize| k * w..(k + 1) * w;
+    let (row_value, valid) = scratch;
+    let first = if s == R { 0 } else { s + R };
+    for r in first..=s + R {
+        let ring = row(r % 5);
+        let (num, counts) = (&mut numerator[ring.clone()], &mut count[ring]);
+        horizontal_row(&depth[row(r)], (num, counts), (&mut *row_value, &mut *valid));
+    }
+    let nums: [&[f32]; 5] = std::array::from_fn(|t| &numerator[row((s + t - R) % 5)]);
+    let counts: [&[u16]; 5] = std::array::from_fn(|t| &count[row((s + t - R) % 5)]);
+    sum_counts(counts, total);
+    vertical_row(nums, total, out);
 }
 
 /// What takes [`filter`]'s rows.

@@ -12,6 +12,7 @@
 //! once it has [`ModelConfig::min_observations`]; two that come to lie within
 //! the join distance are merged.
 
+mod fit;
 pub mod outliers;
 pub mod ransac;
 pub mod steps;
@@ -21,7 +22,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::detect::EdgeObservation;
-use steps::EdgeCluster;
+pub use fit::{fit_model, register_to_lattice};
 use voxel::VoxelGrid;
 
 /// Parameters of tracking and modeling. Every field has a default; unknown keys are an error.
@@ -206,8 +207,8 @@ pub struct StairwayModel {
     pub observations: usize,
     /// Centre of the flight: midway between the first and last edge, centred across \[m\].
     pub centroid_m: [f64; 3],
-    /// Vertical rise H = steps x h, width W, horizontal run D = (steps - 1) x d \[m\].
-    pub size_m: [f64; 3],
+    /// The bounding box: vertical rise H = steps x h, width W, horizontal run D = (steps - 1) x d.
+    pub size_m: BoxSize,
     /// Direction of ascent in the map's XY plane \[rad\].
     pub yaw_rad: f64,
     /// Pitch of the flight \[deg\].
@@ -246,8 +247,42 @@ pub struct StairwayModel {
 impl StairwayModel {
     /// Width W \[m\].
     pub fn width_m(&self) -> f64 {
-        self.size_m[1]
+        self.size_m.width
     }
+
+    /// Its step height, step depth, width and pitch.
+    pub fn parameters(&self) -> Parameters {
+        Parameters {
+            step_height_m: self.step_height_m,
+            step_depth_m: self.step_depth_m,
+            width_m: self.width_m(),
+            pitch_deg: self.pitch_deg,
+        }
+    }
+}
+
+/// A flight's bounding box \[m\].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct BoxSize {
+    /// Vertical: the rise, steps x h.
+    pub height: f64,
+    /// Across the flight: its width W.
+    pub width: f64,
+    /// Along the flight: the run, (steps - 1) x d.
+    pub depth: f64,
+}
+
+/// The four parameters of Table I.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Parameters {
+    /// Step height h \[m\].
+    pub step_height_m: f64,
+    /// Step depth d \[m\].
+    pub step_depth_m: f64,
+    /// Width W \[m\].
+    pub width_m: f64,
+    /// Pitch P \[deg\].
+    pub pitch_deg: f64,
 }
 
 /// One tracked stairway.
@@ -260,7 +295,7 @@ pub struct Stairway {
     centroid_sum: Vector3<f64>,
     floor_sum: f64,
     model: Option<StairwayModel>,
-    history: Vec<[f64; 4]>,
+    history: Vec<Parameters>,
     #[serde(default)]
     lengths: EdgeLengths,
 }
@@ -274,11 +309,11 @@ pub struct Stairway {
 /// grows with the drift; one frame's edge is rigid. A frame that sees an
 /// edge whole gives the width; frames nearer the flight see edges cut by
 /// the image, and a line that runs on past an end gives more. The width is
-/// the densest 2.5 cm of the lengths ([`EdgeLengths::mode_width`]). Until
-/// session 7 it was their 90th percentile, which sat on the tail of the
-/// lines that ran past the ends whenever more than one frame in ten did:
-/// in the two-floor office run, 3.8 and 4.8 cm over the truth, where the
-/// densest stretch is within 0.8 cm.
+/// the densest 2.5 cm of the lengths ([`EdgeLengths::mode_width`]): the
+/// frames that see an edge whole agree on its length, while the cut and
+/// the overlong lengths each scatter by their own amount. A high percentile
+/// would sit in the tail of the overlong lines whenever more than one frame
+/// in ten has one (3.8 and 4.8 cm over the truth in the two-floor office).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct EdgeLengths {
     bins: std::collections::BTreeMap<u32, u32>,
@@ -559,29 +594,29 @@ impl StairwayTracker {
         let Some(mut model) = fitted else { return };
         if s.lengths.len() >= MIN_WIDTH_OBSERVATIONS {
             if let Some((w, se)) = s.lengths.mode_width() {
-                model.size_m[1] = w;
+                model.size_m.width = w;
                 model.std_error.width_m = se;
                 model.width_source = WidthSource::EdgeLengths;
             }
         }
         model.id = s.id;
         model.observations = s.observations;
-        s.history.push([model.step_height_m, model.step_depth_m, model.width_m(), model.pitch_deg]);
+        s.history.push(model.parameters());
         let n = config.converge_refits.max(1);
         // Only the last n refits are ever read: the history keeps no more.
         let excess = s.history.len().saturating_sub(n);
         s.history.drain(..excess);
         let recent = &s.history[..];
-        let spread = |k: usize| {
+        let spread = |value: fn(&Parameters) -> f64| {
             let (lo, hi) =
-                recent.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| (a.min(h[k]), b.max(h[k])));
+                recent.iter().map(value).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
             hi - lo
         };
         model.converged = recent.len() >= n
-            && spread(0) <= config.converge_step_m
-            && spread(1) <= config.converge_step_m
-            && spread(2) <= config.converge_width_m
-            && spread(3) <= config.converge_pitch_deg;
+            && spread(|p| p.step_height_m) <= config.converge_step_m
+            && spread(|p| p.step_depth_m) <= config.converge_step_m
+            && spread(|p| p.width_m) <= config.converge_width_m
+            && spread(|p| p.pitch_deg) <= config.converge_pitch_deg;
         s.model = Some(model);
     }
 
@@ -613,198 +648,6 @@ impl StairwayTracker {
             self.refit(i);
         }
     }
-}
-
-/// Moves `points` (one observation, in the map frame) along `model`'s
-/// direction of ascent so that its step edges sit on the model's lattice,
-/// and returns the shift \[m\], or `None` (points unchanged) when the
-/// observation does not pin it down.
-///
-/// Odometry drifts between observations, so each one lands in the map a few
-/// centimetres off the last, and the aggregate becomes copies of every edge
-/// smeared along the ascent, which shortens or lengthens the measured step
-/// depth. Within one frame the edges are rigid, so one shift per frame
-/// undoes the drift along the ascent: the median, over the edges the frame
-/// sees, of each edge's front (as [`steps::edge_clusters`] measures it)
-/// less the lattice's position of that edge. Only shifts under a third of a
-/// step depth are applied: a shift near a whole step is ambiguous. Points
-/// are assigned to an edge by height (within a quarter rise), so the
-/// lattice's heights are taken as they are.
-pub fn register_to_lattice(
-    model: &StairwayModel,
-    floor_z: f64,
-    points: &mut [Point3<f64>],
-    front_window_m: f64,
-) -> Option<f64> {
-    let (h, d) = (model.step_height_m, model.step_depth_m);
-    // A model restored from a stored state is checked like any input: no
-    // registration against one that no flight could have.
-    const MAX_STEPS: u32 = 1000;
-    let plausible = h.is_finite() && h > 0.0 && d.is_finite() && d > 0.0 && model.yaw_rad.is_finite();
-    if model.estimate != StepEstimate::Lattice
-        || !plausible
-        || model.step_count > MAX_STEPS
-        || !model.bottom_m.iter().all(|c| c.is_finite())
-    {
-        return None;
-    }
-    let ascent = Vector3::new(model.yaw_rad.cos(), model.yaw_rad.sin(), 0.0);
-    let s_first = Vector3::from(model.bottom_m).dot(&ascent);
-    let steps = model.step_count as usize;
-    let mut offsets: Vec<Vec<f64>> = vec![Vec::new(); steps];
-    for p in points.iter() {
-        let k = ((p.z - floor_z) / h - 1.0).round();
-        if k < 0.0 || k >= steps as f64 || (p.z - floor_z - (k + 1.0) * h).abs() > h / 4.0 {
-            continue;
-        }
-        offsets[k as usize].push(p.coords.dot(&ascent) - (s_first + k * d));
-    }
-    const MIN_POINTS: usize = 10;
-    let mut fronts: Vec<f64> =
-        offsets.iter_mut().filter(|o| o.len() >= MIN_POINTS).map(|o| steps::front(o, front_window_m)).collect();
-    if fronts.len() < 2 {
-        return None;
-    }
-    let mid = fronts.len() / 2;
-    let shift = *fronts.select_nth_unstable_by(mid, f64::total_cmp).1;
-    if shift.abs() > d / 3.0 {
-        return None;
-    }
-    for p in points.iter_mut() {
-        *p -= ascent * shift;
-    }
-    Some(shift)
-}
-
-/// Algorithm 2 on one aggregate: the model, or `None` when it shows no flight
-/// (no plane, or fewer than two edges).
-pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64) -> Option<StairwayModel> {
-    let cells = grid.centroids();
-    let indices: Vec<[i64; 3]> = cells.iter().map(|(i, _)| *i).collect();
-    let keep = outliers::keep_inliers(&indices, config.outlier_neighbours, config.outlier_std_ratio);
-    // Step edges stand a riser or more above the floor: a line on the floor
-    // (the foot of the first riser, a wall's foot along the same line) is
-    // none, and left in it would pull the plane down to the floor.
-    let low = floor_z + config.min_edge_height_m;
-    let points: Vec<Point3<f64>> =
-        cells.iter().zip(&keep).filter(|(_, &k)| k).map(|((_, p), _)| *p).filter(|p| p.z >= low).collect();
-    let (plane, inliers) = ransac::fit_plane(&points, config.ransac_threshold_m, config.ransac_iterations, seed)?;
-    let points: Vec<Point3<f64>> = points.iter().zip(&inliers).filter(|(_, &k)| k).map(|(p, _)| *p).collect();
-    let up = Vector3::z();
-    let normal = if plane.normal.z < 0.0 { -plane.normal } else { plane.normal };
-    // The plane rises along -(its normal's horizontal part).
-    let ascent = Vector3::new(-normal.x, -normal.y, 0.0).try_normalize(1e-6)?;
-    let across = up.cross(&ascent);
-    let local: Vec<[f64; 3]> = points.iter().map(|p| [p.coords.dot(&ascent), p.z, p.coords.dot(&across)]).collect();
-    // Support: a fraction of a full-width edge, from the points' own extent across.
-    // From every point up to 8192, else from an even stride through them:
-    // the 2nd and 98th percentiles of 8192 points are within a few
-    // millimetres of all's, and this width only sets the support.
-    let stride = local.len().div_ceil(8192).max(1);
-    let mut t: Vec<f64> = local.iter().step_by(stride).map(|p| p[2]).collect();
-    let rough_width = if t.is_empty() {
-        0.0
-    } else {
-        let n = t.len() - 1;
-        let (low, high) = steps::order_statistics(&mut t, n * 2 / 100, n * 98 / 100);
-        high - low
-    };
-    let min_support = (config.edge_support_width_fraction * rough_width / config.voxel_m)
-        .max(config.edge_support_aggregate_fraction * points.len() as f64)
-        .max(5.0) as usize;
-    // Every point stands at least `low` (the floor line went before RANSAC),
-    // so every cluster does too.
-    let edges: Vec<EdgeCluster> =
-        steps::edge_clusters(&local, config.cluster_cell_m, min_support, config.nosing_window_m);
-
-    let differences = steps::adjacent_differences(&edges);
-    let lattice = steps::fit_lattice(&edges);
-    let distinct = steps::one_per_height(&edges);
-    let (fit, estimate) = match (lattice, steps::adjacent_differences(&distinct)) {
-        (Some(l), _) => (l, StepEstimate::Lattice),
-        // Two edges only: the paper's difference, as a two-point lattice without error estimates.
-        (None, Some((h, d))) if h >= steps::MIN_RISE_M => (
-            steps::Lattice {
-                step_height_m: h,
-                step_depth_m: d,
-                se_height_m: f64::INFINITY,
-                se_depth_m: f64::INFINITY,
-                origin: (distinct[0].s, distinct[0].z),
-                indexed: distinct.iter().enumerate().map(|(i, e)| (i as i64, e.clone())).collect(),
-            },
-            StepEstimate::Differences,
-        ),
-        _ => return None,
-    };
-    let (h, d, se_h, se_d, low) = (fit.step_height_m, fit.step_depth_m, fit.se_height_m, fit.se_depth_m, fit.origin);
-    let used = fit.indexed;
-    let span = used.iter().map(|(n, _)| *n).max().unwrap_or(0);
-    let at = |n: f64| (low.0 + n * d, low.1 + n * h);
-    // Lattice index of the lowest edge counted from the floor: edge k stands at floor + (k + 1) h.
-    let first = ((low.1 - floor_z) / h).round() as i64 - 1;
-    let first = first.max(0);
-    let step_count = (first + span + 1) as u32;
-    // Width: the widest edge's robust extent; its error from the spread of the
-    // widest three. The 2nd to 98th percentile of points spread evenly along
-    // an edge cover 96 % of it.
-    // The highest edge is left out when others remain: it may be the nosing
-    // of the landing, which is often wider than the flight.
-    let flight_edges = if used.len() > 2 { &used[..used.len() - 1] } else { &used[..] };
-    let mut widths: Vec<f64> = flight_edges.iter().map(|(_, e)| (e.t_range.1 - e.t_range.0) / 0.96).collect();
-    widths.sort_by(|a, b| b.total_cmp(a));
-    let top3 = &widths[..widths.len().min(3)];
-    // The median of the widest three: the widest alone is biased up by its noise.
-    let width = top3.get(top3.len() / 2).copied().unwrap_or(0.0);
-    let se_w = if top3.len() > 1 {
-        let mean = top3.iter().sum::<f64>() / top3.len() as f64;
-        (top3.iter().map(|w| (w - mean).powi(2)).sum::<f64>() / (top3.len() - 1) as f64).sqrt()
-    } else {
-        config.voxel_m
-    };
-    let widest =
-        flight_edges.iter().max_by(|a, b| (a.1.t_range.1 - a.1.t_range.0).total_cmp(&(b.1.t_range.1 - b.1.t_range.0)));
-    let t_mid = widest.map_or(0.0, |(_, e)| (e.t_range.0 + e.t_range.1) / 2.0);
-    // Pitch from the lattice: the angle of the nosing line, atan(h / d). The
-    // RANSAC plane through the same edges agrees within its noise, but h and d
-    // are measured on every edge's centre and are the better determined.
-    let pitch = h.atan2(d);
-    let se_p = ((d * se_h).powi(2) + (h * se_d).powi(2)).sqrt() / (h * h + d * d);
-    let to_map = |s: f64, z: f64, t: f64| ascent * s + across * t + up * z;
-    // The flight's first edge (lattice index -first from the lowest seen) and its last seen one.
-    let (s_first, z_first) = at(-(first as f64));
-    let (s_last, z_last) = at(span as f64);
-    let bottom = to_map(s_first, floor_z, t_mid);
-    let top = to_map(s_last, floor_z + step_count as f64 * h, t_mid);
-    let centroid = to_map((s_first + s_last) / 2.0, (z_first + z_last) / 2.0, t_mid);
-    let edges_m = used
-        .iter()
-        .map(|(_, e)| {
-            let (s, z) = (e.s, e.z);
-            [to_map(s, z, e.t_range.0), to_map(s, z, e.t_range.1)].map(|p| [p.x, p.y, p.z])
-        })
-        .collect();
-    Some(StairwayModel {
-        id: 0,
-        observations: 0,
-        centroid_m: [centroid.x, centroid.y, centroid.z],
-        size_m: [step_count as f64 * h, width, (step_count as f64 - 1.0).max(0.0) * d],
-        yaw_rad: ascent.y.atan2(ascent.x),
-        pitch_deg: pitch.to_degrees(),
-        step_height_m: h,
-        step_depth_m: d,
-        step_count,
-        bottom_m: [bottom.x, bottom.y, bottom.z],
-        top_m: [top.x, top.y, top.z],
-        plane_normal: [normal.x, normal.y, normal.z],
-        edges_m,
-        estimate,
-        differences_m: differences.map(|(h, d)| [h, d]),
-        std_error: StdErrors { step_height_m: se_h, step_depth_m: se_d, width_m: se_w, pitch_deg: se_p.to_degrees() },
-        converged: false,
-        width_source: WidthSource::Aggregate,
-        voxels: grid.len(),
-        inliers: points.len(),
-    })
 }
 
 #[cfg(test)]
@@ -922,7 +765,8 @@ mod tests {
         expect(m.top_m, [3.0 + a[0] * run, -1.0 + a[1] * run, 2.5 + top], "top");
         let mid = [3.0 + a[0] * run / 2.0, -1.0 + a[1] * run / 2.0, 2.5 + (h + top) / 2.0];
         expect(m.centroid_m, mid, "centroid");
-        for (got, want) in m.size_m.iter().zip([top, w, run]) {
+        let size = [m.size_m.height, m.size_m.width, m.size_m.depth];
+        for (got, want) in size.iter().zip([top, w, run]) {
             assert!((got - want).abs() < 0.03, "size {:?}", m.size_m);
         }
         assert!(m.std_error.step_height_m < 0.002 && m.std_error.pitch_deg < 0.5);

@@ -99,106 +99,152 @@ fn nearest(k: usize, by_d2: &[usize]) -> (usize, f64) {
 /// squared distance: 49 reads instead of 342 tests.
 fn ring_means(indices: &[[i64; 3]], k: usize, min: [i64; 3], dims: [i64; 3]) -> Vec<f64> {
     let r = SEARCH_RADIUS;
-    let ring = (2 * r + 1) as usize;
-    let plane_words = (dims[0] * dims[1]) as usize / 64 + 1;
-    let mut bits = vec![0u64; ring * plane_words];
     // Bit of a voxel within its plane.
     let in_plane = |i: &[i64; 3]| ((i[1] - min[1] + r) * dims[0] + (i[0] - min[0] + r)) as usize;
     let height = |i: &[i64; 3]| (i[2] - min[2]) as usize;
     let (order, starts) = counting_order(indices.len(), dims[2] as usize, |n| height(&indices[n]));
     // Each voxel's bit within its plane, in that order: the passes below read it in sequence.
     let at_sorted: Vec<u32> = order.iter().map(|&n| in_plane(&indices[n as usize]) as u32).collect();
-    let plane_base = |z: i64| (z.rem_euclid(ring as i64) as usize) * plane_words * 64;
-    // Sets (or clears) the bits of plane z's voxels in its slot of the ring.
-    let mark = |bits: &mut [u64], z: i64, set: bool| {
-        if !(0..dims[2]).contains(&z) {
-            return;
-        }
-        let base = plane_base(z);
-        for &at in &at_sorted[starts[z as usize]..starts[z as usize + 1]] {
-            let at = base + at as usize;
-            if set {
-                bits[at / 64] |= 1 << (at % 64);
-            } else {
-                bits[at / 64] &= !(1 << (at % 64));
-            }
-        }
-    };
+    let mut ring = PlaneRing::new(dims, &at_sorted, &starts);
     let offsets = offsets_by_distance();
     let touching = offsets.iter().take_while(|(_, d)| *d * *d <= 3.0 + 1e-9).count();
-    // (plane step, offset within the plane, length) of each touching cell, nearest first.
-    let touching: Vec<(i64, isize, f64)> =
-        offsets[..touching].iter().map(|(o, d)| (o[2], (o[1] * dims[0] + o[0]) as isize, *d)).collect();
-    // (plane step, offset of the row's first cell, squared distance of the row) of each row of the cube.
-    let rows: Vec<(i64, isize, usize)> = (-r..=r)
-        .flat_map(|dz| (-r..=r).map(move |dy| (dz, dy)))
-        .map(|(dz, dy)| (dz, (dy * dims[0] - r) as isize, (dy * dy + dz * dz) as usize))
-        .collect();
-    let max_d2 = (3 * r * r) as usize;
+    let cube = Cube {
+        // (plane step, offset within the plane, length) of each touching cell, nearest first.
+        touching: offsets[..touching].iter().map(|(o, d)| (o[2], (o[1] * dims[0] + o[0]) as isize, *d)).collect(),
+        // (plane step, offset of the row's first cell, squared distance of the row) of each row.
+        rows: (-r..=r)
+            .flat_map(|dz| (-r..=r).map(move |dy| (dz, dy)))
+            .map(|(dz, dy)| (dz, (dy * dims[0] - r) as isize, (dy * dy + dz * dz) as usize))
+            .collect(),
+        k,
+    };
     let mut means = vec![0.0; indices.len()];
-    // Planes z - r ..= z + r are in the ring while plane z is searched.
-    let mut loaded: Option<(i64, i64)> = None;
     for z in 0..dims[2] {
         if starts[z as usize] == starts[z as usize + 1] {
             continue;
         }
-        let (want_low, want_high) = (z - r, z + r);
-        let (low, high) = loaded.unwrap_or((i64::MAX, i64::MIN));
-        // Cleared before set: a plane leaving and one arriving may share a slot.
+        ring.load_around(z);
+        let bases: Vec<isize> = (-r..=r).map(|dz| ring.base(z + dz) as isize).collect();
+        for j in starts[z as usize]..starts[z as usize + 1] {
+            means[order[j] as usize] = cube.mean_distance(&ring, &bases, at_sorted[j] as isize);
+        }
+    }
+    means
+}
+
+/// The occupancy of the planes a voxel's search reaches, as bits in a ring
+/// of `2 r + 1` planes ([`ring_means`]).
+struct PlaneRing<'a> {
+    bits: Vec<u64>,
+    plane_words: usize,
+    ring: usize,
+    planes: i64,
+    /// Each voxel's bit within its plane, plane by plane.
+    at_sorted: &'a [u32],
+    /// Where each plane's voxels start in `at_sorted`.
+    starts: &'a [usize],
+    /// The planes in the ring.
+    loaded: Option<(i64, i64)>,
+}
+
+impl<'a> PlaneRing<'a> {
+    fn new(dims: [i64; 3], at_sorted: &'a [u32], starts: &'a [usize]) -> Self {
+        let ring = (2 * SEARCH_RADIUS + 1) as usize;
+        let plane_words = (dims[0] * dims[1]) as usize / 64 + 1;
+        Self { bits: vec![0; ring * plane_words], plane_words, ring, planes: dims[2], at_sorted, starts, loaded: None }
+    }
+
+    /// The first bit of plane `z`'s slot.
+    fn base(&self, z: i64) -> usize {
+        (z.rem_euclid(self.ring as i64) as usize) * self.plane_words * 64
+    }
+
+    /// Sets (or clears) the bits of plane `z`'s voxels in its slot.
+    fn mark(&mut self, z: i64, set: bool) {
+        if !(0..self.planes).contains(&z) {
+            return;
+        }
+        let base = self.base(z);
+        for &at in &self.at_sorted[self.starts[z as usize]..self.starts[z as usize + 1]] {
+            let at = base + at as usize;
+            if set {
+                self.bits[at / 64] |= 1 << (at % 64);
+            } else {
+                self.bits[at / 64] &= !(1 << (at % 64));
+            }
+        }
+    }
+
+    /// Holds planes `z - r ..= z + r`: those that left are cleared before
+    /// those that arrive are set, as a plane leaving and one arriving may
+    /// share a slot.
+    fn load_around(&mut self, z: i64) {
+        let (want_low, want_high) = (z - SEARCH_RADIUS, z + SEARCH_RADIUS);
+        let (low, high) = self.loaded.unwrap_or((i64::MAX, i64::MIN));
         for p in low..=high {
             if p < want_low {
-                mark(&mut bits, p, false);
+                self.mark(p, false);
             }
         }
         for p in want_low..=want_high {
             if p < low || p > high {
-                mark(&mut bits, p, true);
+                self.mark(p, true);
             }
         }
-        loaded = Some((want_low, want_high));
-        let word = |w: usize| bits.get(w).copied().unwrap_or(0);
-        // The `len` bits from bit `first` on.
-        let window = |first: isize, len: i64| {
-            let first = first as usize;
-            let (w, o) = (first / 64, first % 64);
-            let low = word(w) >> o;
-            let high = if o == 0 { 0 } else { word(w + 1) << (64 - o) };
-            (low | high) & ((1 << len) - 1)
-        };
-        let bases: Vec<isize> = (-r..=r).map(|dz| plane_base(z + dz) as isize).collect();
-        for j in starts[z as usize]..starts[z as usize + 1] {
-            let (n, at) = (order[j], at_sorted[j] as isize);
-            let (mut found, mut sum) = (0, 0.0);
-            for &(dz, delta, d) in &touching {
-                let b = (bases[(dz + r) as usize] + at + delta) as usize;
-                if bits[b / 64] & (1 << (b % 64)) != 0 {
-                    found += 1;
-                    sum += d;
-                    if found == k {
-                        break;
-                    }
-                }
-            }
-            if found == k {
-                means[n as usize] = mean_of(k, found, sum);
-                continue;
-            }
-            let mut by_d2 = [0usize; 28];
-            for &(dz, start, row_d2) in &rows {
-                let mut w = window(bases[(dz + r) as usize] + at + start, 2 * r + 1);
-                while w != 0 {
-                    let dx = w.trailing_zeros() as usize;
-                    w &= w - 1;
-                    let dx = dx.abs_diff(r as usize);
-                    by_d2[row_d2 + dx * dx] += 1;
-                }
-            }
-            by_d2[0] = 0;
-            let (found, sum) = nearest(k, &by_d2[..=max_d2]);
-            means[n as usize] = mean_of(k, found, sum);
-        }
+        self.loaded = Some((want_low, want_high));
     }
-    means
+
+    fn bit(&self, b: usize) -> bool {
+        self.bits[b / 64] & (1 << (b % 64)) != 0
+    }
+
+    /// The `len` bits from bit `first` on.
+    fn window(&self, first: isize, len: i64) -> u64 {
+        let word = |w: usize| self.bits.get(w).copied().unwrap_or(0);
+        let first = first as usize;
+        let (w, o) = (first / 64, first % 64);
+        let low = word(w) >> o;
+        let high = if o == 0 { 0 } else { word(w + 1) << (64 - o) };
+        (low | high) & ((1 << len) - 1)
+    }
+}
+
+/// A voxel's search cube, as offsets from its bit.
+struct Cube {
+    touching: Vec<(i64, isize, f64)>,
+    rows: Vec<(i64, isize, usize)>,
+    k: usize,
+}
+
+impl Cube {
+    /// The mean distance of the voxel at bit `at` to its `k` nearest
+    /// occupied neighbours; `bases` are the first bits of planes `z - r ..= z + r`.
+    fn mean_distance(&self, ring: &PlaneRing, bases: &[isize], at: isize) -> f64 {
+        let (r, k) = (SEARCH_RADIUS, self.k);
+        let (mut found, mut sum) = (0, 0.0);
+        for &(dz, delta, d) in &self.touching {
+            if ring.bit((bases[(dz + r) as usize] + at + delta) as usize) {
+                found += 1;
+                sum += d;
+                if found == k {
+                    return mean_of(k, found, sum);
+                }
+            }
+        }
+        let mut by_d2 = [0usize; 28];
+        for &(dz, start, row_d2) in &self.rows {
+            let mut w = ring.window(bases[(dz + r) as usize] + at + start, 2 * r + 1);
+            while w != 0 {
+                let dx = w.trailing_zeros() as usize;
+                w &= w - 1;
+                let dx = dx.abs_diff(r as usize);
+                by_d2[row_d2 + dx * dx] += 1;
+            }
+        }
+        by_d2[0] = 0;
+        let (found, sum) = nearest(k, &by_d2[..=(3 * r * r) as usize]);
+        mean_of(k, found, sum)
+    }
 }
 
 /// [`keep_inliers`]' mean distances through a hash set of the voxels, for

@@ -1,0 +1,33 @@
+# A stairway: an inclined plane in its bounding box, with its steps, in the map frame.
+# SI units throughout: metres and radians. A standard error is NaN where unknown.
+
+# Stable within one run of one robot.
+uint32 id
+# Detector observations aggregated.
+uint32 observations
+# Bounding-box centre, and its size: height (the rise), width, depth (the run).
+geometry_msgs/Point centroid
+float64 height_m
+float64 width_m
+float64 depth_m
+# Direction of ascent from the map's x axis, and the slope.
+float64 yaw_rad
+float64 pitch_rad
+float64 step_height_m
+float64 step_depth_m
+uint32 step_count
+# Foot of the flight (on its floor) and head.
+geometry_msgs/Point bottom
+geometry_msgs/Point top
+float64 step_height_std_error_m
+float64 step_depth_std_error_m
+float64 width_std_error_m
+float64 pitch_std_error_rad
+# Whether the estimates are stable over the last refits.
+bool converged
+# The mapped floors at its foot and head; -1 where none is mapped yet.
+int32 bottom_floor
+int32 top_floor
+StepEdge[] edges
+# The robots whose observations it holds.
+string[] contributing_robots

@@ -1,0 +1,289 @@
+//! The paper's evaluation (Table I and Fig. 5) on simulated stairways:
+//! detection, tracking and modeling against each scene's ground truth.
+
+use std::path::Path;
+
+use nalgebra::Isometry3;
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use serde::Serialize;
+use stairway_plugin::{
+    DepthImage, DetectorConfig, ModelConfig, PinholeCamera, StairEdgeDetector, StairwayModel, StairwayTracker,
+};
+
+use stairway_sim::building::{self, Building, StairTruth};
+use stairway_sim::{SimConfig, SimScratch, Simulation};
+
+/// What a run of the pipeline over a simulation gave.
+#[derive(Clone, Debug)]
+pub struct SequenceResult {
+    /// Frames read.
+    pub frames: usize,
+    /// Frames with a detection.
+    pub detections: usize,
+    /// The reported models.
+    pub models: Vec<StairwayModel>,
+    /// Per refit of the stairway with the most observations: observations and `[h, d, W, P]`.
+    pub convergence: Vec<(usize, [f64; 4])>,
+}
+
+/// Runs detection, tracking and modeling over `sim`, with the camera pose
+/// from odometry (drift on) when `odometry`, else the true one, on at most
+/// `max_observations` detections (see [`run_frames`]).
+pub fn run_sequence(
+    sim: &Simulation,
+    detector: &DetectorConfig,
+    model: &ModelConfig,
+    max_observations: usize,
+    odometry: bool,
+) -> anyhow::Result<SequenceResult> {
+    let mut scratch = SimScratch::default();
+    let frames = (0..sim.len()).step_by(FRAME_STRIDE).map_while(|k| {
+        let frame = sim.frame(k, &mut scratch)?;
+        let pose = if odometry { frame.odom_from_camera } else { frame.map_from_camera };
+        Some(Ok((frame.depth, pose)))
+    });
+    run_frames(frames, &sim.config().camera, sim.floor_z(), detector, model, max_observations)
+}
+
+/// Runs detection, tracking and modeling over depth frames with their
+/// camera poses (`map_from_camera`), the robot on the floor at `floor_z`.
+/// When the frames hold more than `max_observations` detections, the
+/// tracker gets that many of them, evenly spaced over the sequence (as a
+/// robot passing by at a lower frame rate would), so that a sweep's first
+/// seconds do not stand for the whole.
+pub fn run_frames(
+    frames: impl Iterator<Item = anyhow::Result<(DepthImage, Isometry3<f64>)>>,
+    camera: &PinholeCamera,
+    floor_z: f64,
+    detector: &DetectorConfig,
+    model: &ModelConfig,
+    max_observations: usize,
+) -> anyhow::Result<SequenceResult> {
+    let mut det = StairEdgeDetector::new(detector.clone())?;
+    let mut tracker = StairwayTracker::new(model.clone())?;
+    let mut count = 0;
+    let mut observed = Vec::new();
+    for frame in frames {
+        let (depth, pose) = frame?;
+        count += 1;
+        let up = pose.rotation.inverse() * nalgebra::Vector3::z();
+        if let Some(observation) = det.detect(&depth, camera, Some(up))? {
+            observed.push((observation, pose));
+        }
+    }
+    let detections = observed.len();
+    let keep = max_observations.min(detections);
+    let mut convergence = Vec::new();
+    for j in 0..keep {
+        let (observation, pose) = &observed[j * detections / keep.max(1)];
+        tracker.observe(observation, pose, floor_z);
+        if let Some(m) = tracker.stairways().into_iter().max_by_key(|m| m.observations) {
+            let entry = (m.observations, [m.step_height_m, m.step_depth_m, m.width_m(), m.pitch_deg]);
+            if convergence.last().is_none_or(|(n, _): &(usize, [f64; 4])| *n != entry.0) {
+                convergence.push(entry);
+            }
+        }
+    }
+    tracker.refit_all();
+    let models = tracker.stairways().into_iter().cloned().collect();
+    Ok(SequenceResult { frames: count, detections, models, convergence })
+}
+
+/// One evaluated stairway: estimate against truth.
+#[derive(Clone, Debug, Serialize)]
+pub struct Case {
+    /// Its name.
+    pub name: String,
+    /// Observations used.
+    pub observations: usize,
+    /// Estimate `[h, d, W, P]` (m, m, m, deg), if a model came out.
+    pub estimate: Option<[f64; 4]>,
+    /// Truth `[h, d, W, P]`.
+    pub truth: [f64; 4],
+    /// Models reported in the sequence.
+    pub models: usize,
+    /// Convergence of the main model: observations and `[h, d, W, P]`.
+    #[serde(skip)]
+    pub convergence: Vec<(usize, [f64; 4])>,
+}
+
+impl Case {
+    /// Absolute errors `[h, d, W, P]`, if there is an estimate.
+    pub fn errors(&self) -> Option<[f64; 4]> {
+        self.estimate.map(|e| [0, 1, 2, 3].map(|k| (e[k] - self.truth[k]).abs()))
+    }
+}
+
+fn truth_row(t: &StairTruth) -> [f64; 4] {
+    [t.step_height_m, t.step_depth_m, t.width_m, t.pitch_deg]
+}
+
+/// Evaluates the flight `truth` against a run's models: the model nearest its centroid.
+pub fn evaluate(name: &str, result: &SequenceResult, truth: &StairTruth) -> Case {
+    let centre = nalgebra::Point3::from(truth.centroid_m);
+    let model = result.models.iter().min_by(|a, b| {
+        let da = (nalgebra::Point3::from(a.centroid_m) - centre).norm();
+        let db = (nalgebra::Point3::from(b.centroid_m) - centre).norm();
+        da.total_cmp(&db)
+    });
+    Case {
+        name: name.to_string(),
+        observations: model.map_or(0, |m| m.observations),
+        estimate: model.map(|m| [m.step_height_m, m.step_depth_m, m.width_m(), m.pitch_deg]),
+        truth: truth_row(truth),
+        models: result.models.len(),
+        convergence: result.convergence.clone(),
+    }
+}
+
+/// Mean and standard deviation of the absolute errors over cases with an estimate.
+pub fn summary(cases: &[Case]) -> Option<([f64; 4], [f64; 4])> {
+    let errors: Vec<[f64; 4]> = cases.iter().filter_map(Case::errors).collect();
+    if errors.is_empty() {
+        return None;
+    }
+    let n = errors.len() as f64;
+    let mean = [0, 1, 2, 3].map(|k| errors.iter().map(|e| e[k]).sum::<f64>() / n);
+    let std = [0, 1, 2, 3].map(|k| (errors.iter().map(|e| (e[k] - mean[k]).powi(2)).sum::<f64>() / n).sqrt());
+    Some((mean, std))
+}
+
+/// Simulated frames are taken at 10 Hz (every third of the 30 Hz sweep): the
+/// observations then come from the whole sweep at a third of the cost.
+pub const FRAME_STRIDE: usize = 3;
+
+/// Under 100 observations per trial, as in the paper.
+pub const MAX_OBSERVATIONS: usize = 99;
+
+/// Simulates and evaluates one building's first flight.
+pub fn evaluate_building(name: &str, b: &Building, config: SimConfig, models: &ModelConfig) -> anyhow::Result<Case> {
+    let sim = Simulation::new(b, config)?;
+    let truth = sim.truth().first().cloned().ok_or_else(|| anyhow::anyhow!("{name}: no stairway"))?;
+    let result = run_sequence(&sim, &DetectorConfig::default(), models, MAX_OBSERVATIONS, true)?;
+    Ok(evaluate(name, &result, &truth))
+}
+
+/// The five trials of `maps/paper-trials/`.
+pub fn paper_trials(dir: &Path, models: &ModelConfig) -> anyhow::Result<Vec<Case>> {
+    let mut jobs = Vec::new();
+    for name in ["building1-front", "building1-rear", "building3", "davis-hall-front", "davis-hall-rear"] {
+        let path = dir.join(format!("{name}.toml"));
+        jobs.push((name.to_string(), building::load(&path)?, SimConfig::default()));
+    }
+    evaluate_all(jobs, models)
+}
+
+/// [`evaluate_building`] on every job, in their order, the jobs spread over
+/// the machine's cores (each case is independent and single-threaded).
+pub fn evaluate_all(jobs: Vec<(String, Building, SimConfig)>, models: &ModelConfig) -> anyhow::Result<Vec<Case>> {
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get()).min(jobs.len()).max(1);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut out: Vec<Option<anyhow::Result<Case>>> = (0..jobs.len()).map(|_| None).collect();
+    let done = std::sync::Mutex::new(&mut out);
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some((name, b, config)) = jobs.get(k) else { return };
+                let case = evaluate_building(name, b, config.clone(), models);
+                if let Ok(mut slots) = done.lock() {
+                    slots[k] = Some(case);
+                }
+            });
+        }
+    });
+    out.into_iter()
+        .zip(&jobs)
+        .map(|(case, (name, _, _))| case.unwrap_or_else(|| Err(anyhow::anyhow!("{name}: its evaluation stopped"))))
+        .collect()
+}
+
+/// A random flight of the issue's ranges in the trials' hall, as a building file.
+pub fn random_stairway(seed: u64) -> (String, f64) {
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let rise: f64 = rng.random_range(0.10..0.22);
+    let run: f64 = rng.random_range(0.22..0.35);
+    let width: f64 = rng.random_range(0.8..2.0);
+    let steps: u32 = rng.random_range(3..=14);
+    let camera_height: f64 = rng.random_range(0.3..0.6);
+    let top = f64::from(steps) * rise;
+    let last = f64::from(steps - 1) * run;
+    let gap = width / 2.0 + 0.12;
+    let text = format!(
+        r#"name = "random-{seed}"
+description = "random flight {seed}: {steps} steps of {rise:.3} x {run:.3} m, {width:.2} m wide"
+
+[[floors]]
+name = "hall"
+elevation_m = 0.0
+height_m = 3.0
+
+[[floors]]
+name = "landing"
+elevation_m = {top}
+slabs = [[{last}, {ngap}, {far}, {gap}]]
+
+[[stairs]]
+name = "random-{seed}"
+floor = "hall"
+to_floor = "landing"
+foot_m = [0.0, 0.0]
+yaw_deg = 0.0
+steps = {steps}
+rise_m = {rise}
+run_m = {run}
+width_m = {width}
+side_walls = true
+top_landing_m = 2.5
+
+[[walls]]
+floor = "hall"
+from_m = [-7.0, -4.0]
+to_m = [0.0, -4.0]
+
+[[walls]]
+floor = "hall"
+from_m = [-7.0, 4.0]
+to_m = [0.0, 4.0]
+
+[[walls]]
+floor = "hall"
+from_m = [0.0, -4.0]
+to_m = [0.0, {ngap}]
+
+[[walls]]
+floor = "hall"
+from_m = [0.0, {gap}]
+to_m = [0.0, 4.0]
+
+[[walls]]
+floor = "hall"
+from_m = [-7.0, -4.0]
+to_m = [-7.0, 4.0]
+
+[[obstacles]]
+kind = "ceiling"
+floor = "hall"
+position_m = [-3.5, 0.0, 3.0]
+size_m = [7.3, 8.3, 0.2]
+"#,
+        ngap = -gap,
+        far = last + 2.5,
+    );
+    (text, camera_height)
+}
+
+/// The 20 seeded random flights.
+pub fn random_set(models: &ModelConfig) -> anyhow::Result<Vec<Case>> {
+    let mut jobs = Vec::new();
+    for seed in 1..=20u64 {
+        let (text, camera_height) = random_stairway(seed);
+        let name = format!("random-{seed}");
+        let b = building::parse(&text, Path::new(&name))?;
+        let mut config = SimConfig { seed, ..SimConfig::default() };
+        config.mount.height_m = camera_height;
+        jobs.push((name, b, config));
+    }
+    evaluate_all(jobs, models)
+}
