@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use stairway_costmap::Verdict;
-use stairway_plugin::{Portal, StairwayModel};
+use stairway_plugin::{BoxSize, Portal, StairwayModel};
 
 use crate::pipeline::Findings;
 
@@ -41,7 +41,7 @@ impl Findings<'_> {
             id: m.id,
             observations: m.observations,
             centroid_m: m.centroid_m,
-            size_m: Size { height: m.size_m.height, width: m.size_m.width, depth: m.size_m.depth },
+            size_m: m.size_m,
             yaw_rad: m.yaw_rad,
             pitch_deg: m.pitch_deg,
             step_height_m: m.step_height_m,
@@ -74,7 +74,7 @@ pub struct StairwayReport {
     /// Bounding-box centroid in the map frame \[m\].
     pub centroid_m: [f64; 3],
     /// Bounding-box size \[m\].
-    pub size_m: Size,
+    pub size_m: BoxSize,
     /// Direction of ascent, from the map's x axis \[rad\].
     pub yaw_rad: f64,
     /// Slope \[deg\].
@@ -164,17 +164,6 @@ impl StairwayReport {
             std_error: self.std_errors(),
         }
     }
-}
-
-/// A bounding box's size \[m\].
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Size {
-    /// Vertical.
-    pub height: f64,
-    /// Across the flight.
-    pub width: f64,
-    /// Along the flight.
-    pub depth: f64,
 }
 
 /// The report's standard errors; JSON `null` (an unknown error) reads as NaN.

@@ -158,13 +158,12 @@ mod tests {
     use crate::ros::msgs::{Header, Quaternion, Time, Transform, Vector3 as V3};
 
     fn ts(parent: &str, child: &str, t: f64, x: f64, yaw: f64) -> TransformStamped {
-        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
         TransformStamped {
             header: Header { stamp: Time::from_seconds(t), frame_id: parent.into() },
             child_frame_id: child.into(),
             transform: Transform {
                 translation: V3 { x, y: 0.0, z: 0.0 },
-                rotation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w },
+                rotation: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw).into(),
             },
         }
     }

@@ -22,9 +22,10 @@
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
+use stairway_plugin::BoxSize;
 
 use super::schema::{Contributor, FleetStairway, FleetState, StairwayReport};
-use crate::report::{ReportStdErrors, Size};
+use crate::report::ReportStdErrors;
 
 /// How stairways are matched.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -293,7 +294,7 @@ impl FleetMap {
             id,
             observations: reports.iter().map(|r| r.observations).sum(),
             centroid_m: point(&|r| r.centroid_m),
-            size_m: Size { height: by_obs(&|r| r.size_m.height), width: w, depth: by_obs(&|r| r.size_m.depth) },
+            size_m: BoxSize { height: by_obs(&|r| r.size_m.height), width: w, depth: by_obs(&|r| r.size_m.depth) },
             yaw_rad: s.atan2(c),
             pitch_deg: p,
             step_height_m: h,
@@ -351,7 +352,7 @@ mod tests {
             id,
             observations: obs,
             centroid_m: [x, 1.0, 1.0],
-            size_m: Size { height: 2.0, width: 1.2, depth: 3.0 },
+            size_m: BoxSize { height: 2.0, width: 1.2, depth: 3.0 },
             yaw_rad: 0.0,
             pitch_deg: 32.0,
             step_height_m: h,

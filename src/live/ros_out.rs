@@ -61,7 +61,7 @@ pub fn costmap_msg(grid: &OccupancyGrid, costmap: &Costmap, frame_id: &str, stam
 }
 
 fn pose(p: [f64; 3], q: UnitQuaternion<f64>) -> Pose {
-    Pose { position: V3::from(p), orientation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w } }
+    Pose { position: V3::from(p), orientation: q.into() }
 }
 
 /// Per stairway, in namespace `stairway`: its box, its plane (a thin box

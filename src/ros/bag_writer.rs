@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion};
 use stairway_plugin::{DepthImage, PinholeCamera};
 
-use super::msgs::{self, types, CameraInfo, Header, Image, Quaternion, Time, TransformStamped, Vector3};
+use super::msgs::{self, types, CameraInfo, Header, Image, Time, TransformStamped, Vector3};
 
 /// The topics and frames the writer uses (those of the OpenNI and freenect drivers).
 pub mod names {
@@ -67,10 +67,7 @@ pub fn transform(parent: &str, child: &str, stamp: Time, pose: &Isometry3<f64>) 
     TransformStamped {
         header: Header { stamp, frame_id: parent.to_owned() },
         child_frame_id: child.to_owned(),
-        transform: msgs::Transform {
-            translation: Vector3 { x: t.x, y: t.y, z: t.z },
-            rotation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w },
-        },
+        transform: msgs::Transform { translation: Vector3 { x: t.x, y: t.y, z: t.z }, rotation: q.into() },
     }
 }
 

@@ -167,6 +167,12 @@ pub struct Quaternion {
     pub w: f64,
 }
 
+impl From<nalgebra::UnitQuaternion<f64>> for Quaternion {
+    fn from(q: nalgebra::UnitQuaternion<f64>) -> Self {
+        Self { x: q.i, y: q.j, z: q.k, w: q.w }
+    }
+}
+
 /// `geometry_msgs/msg/Transform`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Transform {
