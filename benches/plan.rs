@@ -43,6 +43,7 @@ fn portal(id: usize, floor: usize, rng: &mut Pcg64Mcg) -> Portal {
         pitch_deg: 32.7,
         step_count: 17,
         std_error: StdErrors { step_height_m: 0.002, step_depth_m: 0.003, width_m: 0.02, pitch_deg: 0.3 },
+        seen: stairway_plugin::Seen::WHOLE,
     }
 }
 

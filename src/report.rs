@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use stairway_costmap::Verdict;
-use stairway_plugin::{BoxSize, Portal, StairwayModel};
+use stairway_plugin::{BoxSize, Portal, Seen, StairwayModel};
 
 use crate::pipeline::Findings;
 
@@ -56,6 +56,7 @@ impl Findings<'_> {
                 pitch_deg: e.pitch_deg,
             },
             converged: m.converged,
+            seen: m.seen,
             bottom_floor: p.map(|p| p.bottom_floor),
             top_floor: p.and_then(|p| p.top_floor),
             traversable,
@@ -93,6 +94,11 @@ pub struct StairwayReport {
     pub std_error: ReportStdErrors,
     /// Whether the estimates are stable over the last refits.
     pub converged: bool,
+    /// What was seen of the flight (`foot`, `head`, `sides`): without its
+    /// head the flight may go on beyond `step_count`; without both sides
+    /// `size_m.width` is a lower bound. Absent reads as seen whole.
+    #[serde(default = "Seen::whole")]
+    pub seen: Seen,
     /// The floor at its foot, when mapped.
     #[serde(default)]
     pub bottom_floor: Option<usize>,
@@ -162,6 +168,7 @@ impl StairwayReport {
             pitch_deg: self.pitch_deg,
             step_count: self.step_count,
             std_error: self.std_errors(),
+            seen: self.seen,
         }
     }
 }

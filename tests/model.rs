@@ -81,6 +81,45 @@ fn the_two_floor_office_gives_exactly_its_two_stairways() {
 }
 
 #[test]
+fn open_sides_balusters_and_a_tall_flight_say_what_was_seen() {
+    use stairway::eval::families::{self, Family};
+    let picks = [(Family::OneSideOpen, 1), (Family::Balustrade, 3), (Family::Tall, 2)];
+    let jobs = picks
+        .iter()
+        .map(|&(family, seed)| {
+            let (text, config) = families::flight(family, seed);
+            let name = format!("{}-{seed}", family.key());
+            (name.clone(), building::parse(&text, Path::new(&name)).unwrap(), config)
+        })
+        .collect();
+    let cases = eval::evaluate_all(jobs, &ModelConfig::default()).unwrap();
+    print(&cases);
+    for c in &cases {
+        let (e, seen, steps) = (c.estimate.unwrap(), c.seen.unwrap(), c.step_count.unwrap());
+        println!("{}: seen {seen:?}, {steps} steps of {}", c.name, c.truth_step_count);
+        assert!((e[0] - c.truth[0]).abs() < 0.01 && (e[1] - c.truth[1]).abs() < 0.01, "{}: h, d {e:?}", c.name);
+        // Every approach ends a metre from the foot, over open floor.
+        assert!(seen.foot, "{}: the floor before the first riser is in every view", c.name);
+        if seen.sides == 2 {
+            assert!((e[2] - c.truth[2]).abs() <= 0.06, "{}: width {:.3} m, truth {:.3} m", c.name, e[2], c.truth[2]);
+        }
+        if seen.head {
+            assert_eq!(steps, c.truth_step_count, "{}: the head was seen, so the count is whole", c.name);
+        } else {
+            assert!(steps <= c.truth_step_count, "{}: an unseen head leaves a lower bound", c.name);
+        }
+    }
+    // A wall on one side and open space on the other, and balusters at the ends: both sides end in view.
+    assert!(cases[..2].iter().all(|c| c.seen.unwrap().sides == 2), "both sides of the open flights");
+    // The tall flight's head lies beyond the sensor's 4.5 m from the nearest approach (1 m before the foot).
+    let (text, _) = families::flight(Family::Tall, 2);
+    let tall = building::parse(&text, Path::new("tall")).unwrap();
+    let truth = stairway_sim::building::StairTruth::of(&tall.stairs[0], 0.0);
+    assert!(truth.size_m.depth + 1.0 > 4.5, "the scene is what the test says");
+    assert!(!cases[2].seen.unwrap().head, "the head out of range is not seen");
+}
+
+#[test]
 fn the_negatives_give_no_stairway() {
     let mut dir: Vec<_> = std::fs::read_dir("maps/negatives").unwrap().map(|e| e.unwrap().path()).collect();
     dir.sort();

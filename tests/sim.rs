@@ -14,7 +14,7 @@ use stairway_sim::trajectory::{BasePose, MountConfig};
 /// A camera at the origin looking along map +x, level (optical z = map x).
 fn camera_along_x(height_m: f64) -> Isometry3<f64> {
     let base = Isometry3::identity();
-    let mount = MountConfig { height_m, tilt_deg: 0.0, forward_m: 0.0 }.base_from_camera();
+    let mount = MountConfig { height_m, tilt_deg: 0.0, forward_m: 0.0, ..MountConfig::default() }.base_from_camera();
     base * mount
 }
 

@@ -10,7 +10,7 @@
 //!
 //! ```
 //! use stairway_costmap::{judge, RobotProfile, VerdictConfig};
-//! use stairway_plugin::{Portal, StdErrors};
+//! use stairway_plugin::{Portal, Seen, StdErrors};
 //!
 //! let robot = RobotProfile { name: "turtlebot".into(), max_step_height_m: 0.01, ..RobotProfile::default() };
 //! let portal = Portal {
@@ -18,6 +18,7 @@
 //!     bottom_m: [0.0, 0.0, 0.0], top_m: [2.0, 0.0, 1.57],
 //!     step_height_m: 0.196, step_depth_m: 0.254, width_m: 0.965, pitch_deg: 37.6, step_count: 8,
 //!     std_error: StdErrors { step_height_m: 0.001, step_depth_m: 0.002, width_m: 0.02, pitch_deg: 0.3 },
+//!     seen: Seen::WHOLE,
 //! };
 //! let verdict = judge(&robot, &portal, &VerdictConfig::default());
 //! assert!(!verdict.ok);

@@ -104,6 +104,9 @@ struct Limit {
     limit: f64,
     value: f64,
     std_error: f64,
+    /// What is unseen makes the value a bound, not a measure: a lower
+    /// bound of a `Max` limit, or of a `Min` limit's value, in these words.
+    partial: Option<&'static str>,
 }
 
 fn limits(robot: &RobotProfile, portal: &Portal) -> Vec<Limit> {
@@ -118,6 +121,7 @@ fn limits(robot: &RobotProfile, portal: &Portal) -> Vec<Limit> {
             limit: robot.max_step_height_m * keep,
             value: portal.step_height_m,
             std_error: se.step_height_m,
+            partial: None,
         },
         Limit {
             key: "max_pitch_deg",
@@ -127,6 +131,7 @@ fn limits(robot: &RobotProfile, portal: &Portal) -> Vec<Limit> {
             limit: robot.max_pitch_deg * keep,
             value: portal.pitch_deg,
             std_error: se.pitch_deg,
+            partial: None,
         },
         Limit {
             key: "min_width_m",
@@ -136,6 +141,7 @@ fn limits(robot: &RobotProfile, portal: &Portal) -> Vec<Limit> {
             limit: robot.min_width_m / keep,
             value: portal.width_m,
             std_error: se.width_m,
+            partial: (portal.seen.sides < 2).then_some("not both sides of the flight were seen: it may be wider"),
         },
         Limit {
             key: "min_step_depth_m",
@@ -145,6 +151,7 @@ fn limits(robot: &RobotProfile, portal: &Portal) -> Vec<Limit> {
             limit: robot.min_step_depth_m / keep,
             value: portal.step_depth_m,
             std_error: se.step_depth_m,
+            partial: None,
         },
     ];
     if robot.max_steps > 0 {
@@ -156,6 +163,7 @@ fn limits(robot: &RobotProfile, portal: &Portal) -> Vec<Limit> {
             limit: f64::from(robot.max_steps),
             value: f64::from(portal.step_count),
             std_error: 0.0,
+            partial: (!portal.seen.head).then_some("the head was not seen: the flight may go on"),
         });
     }
     out
@@ -182,7 +190,12 @@ fn check(l: &Limit, sigmas: f64) -> (Check, Option<String>) {
     };
     let se = if l.std_error.is_finite() { l.std_error.max(0.0) } else { f64::INFINITY };
     let margin = if margin.is_nan() { f64::NEG_INFINITY } else { margin };
-    let (outcome, probability) = if se > 0.0 && margin.abs() <= sigmas * se {
+    let (outcome, probability) = if l.partial.is_some() && bound_may_pass(l, margin) {
+        // A lower bound beyond a `Max` limit fails as a measure would; within
+        // it, or short of a `Min` limit, the unseen rest decides, with no
+        // measure of how likely either way is.
+        (Traversability::Uncertain, 0.5)
+    } else if se > 0.0 && margin.abs() <= sigmas * se {
         (Traversability::Uncertain, normal_cdf(margin / se))
     } else if margin >= 0.0 {
         (Traversability::Traversable, 1.0)
@@ -197,13 +210,26 @@ fn check(l: &Limit, sigmas: f64) -> (Check, Option<String>) {
             Bound::Max => format!("{} {v:.digits$} {unit} exceeds {lim:.digits$} {unit} (by {:.digits$})", l.words, -margin),
             Bound::Min => format!("{} {v:.digits$} {unit} is under {lim:.digits$} {unit} (by {:.digits$})", l.words, -margin),
         }),
-        Traversability::Uncertain => Some(format!(
-            "{} {v:.digits$} +/- {se:.digits$} {unit} is within {sigmas} standard errors of the limit {lim:.digits$} {unit} (probability {probability:.2} of being within it)",
-            l.words
-        )),
+        Traversability::Uncertain => Some(match l.partial.filter(|_| bound_may_pass(l, margin)) {
+            Some(why) => format!("{} at least {v:.digits$} {unit} against the limit {lim:.digits$} {unit}: {why}", l.words),
+            None => format!(
+                "{} {v:.digits$} +/- {se:.digits$} {unit} is within {sigmas} standard errors of the limit {lim:.digits$} {unit} (probability {probability:.2} of being within it)",
+                l.words
+            ),
+        }),
     };
     let check = Check { key: l.key.to_owned(), value: v, std_error: se, limit: lim, margin, probability, outcome };
     (check, reason.map(|r| r.replace(" )", ")").replace("  ", " ")))
+}
+
+/// Whether a value that is only a lower bound leaves the check open: a
+/// `Max` limit it is within (the rest may exceed it), or a `Min` limit it
+/// is short of (the rest may reach it).
+fn bound_may_pass(l: &Limit, margin: f64) -> bool {
+    match l.bound {
+        Bound::Max => margin >= 0.0,
+        Bound::Min => margin < 0.0,
+    }
 }
 
 /// The verdict on `portal` for `robot`.
@@ -278,7 +304,36 @@ mod tests {
             pitch_deg: pitch,
             step_count: steps,
             std_error: StdErrors { step_height_m: se, step_depth_m: se, width_m: se, pitch_deg: se * 100.0 },
+            seen: stairway_plugin::Seen::WHOLE,
         }
+    }
+
+    #[test]
+    fn a_flight_whose_head_or_sides_went_unseen_is_judged_on_bounds() {
+        let limited = RobotProfile { max_steps: 12, ..robot(0.2, 40.0) };
+        let whole = portal(0.17, 0.28, 1.0, 0.001);
+        assert!(judge(&limited, &whole, &VerdictConfig::default()).ok, "10 steps seen whole are within 12");
+        // The same 10 steps with no head seen: the flight may go on past 12.
+        let open = Portal { seen: stairway_plugin::Seen { head: false, ..whole.seen }, ..whole.clone() };
+        let v = judge(&limited, &open, &VerdictConfig::default());
+        assert_eq!((v.ok, v.outcome), (false, Traversability::Uncertain));
+        assert!(v.reasons.iter().any(|r| r.contains("at least 10") && r.contains("head was not seen")), "{v:?}");
+        // At least 14 steps are beyond 12 whatever the rest is.
+        let long = Portal { step_count: 14, ..open.clone() };
+        assert_eq!(judge(&limited, &long, &VerdictConfig::default()).outcome, Traversability::NotTraversable);
+        // A robot with no step limit does not care about the head.
+        assert!(judge(&robot(0.2, 40.0), &open, &VerdictConfig::default()).ok);
+        // A width seen from one side only: 0.5 m may be more than the 0.6 m asked for.
+        let narrow = Portal { width_m: 0.5, seen: stairway_plugin::Seen { sides: 1, ..whole.seen }, ..whole.clone() };
+        let v = judge(&robot(0.2, 40.0), &narrow, &VerdictConfig::default());
+        assert_eq!(v.outcome, Traversability::Uncertain, "{v:?}");
+        assert!(v.reasons.iter().any(|r| r.contains("may be wider")), "{v:?}");
+        // Seen from both sides, 0.5 m is simply too narrow.
+        let measured = Portal { width_m: 0.5, ..whole };
+        assert_eq!(
+            judge(&robot(0.2, 40.0), &measured, &VerdictConfig::default()).outcome,
+            Traversability::NotTraversable
+        );
     }
 
     fn robot(max_h: f64, max_p: f64) -> RobotProfile {

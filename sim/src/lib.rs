@@ -290,7 +290,8 @@ impl Simulation {
     /// Each frame has its own random stream, so frames can be rendered in any
     /// order with the same result.
     pub fn frame(&self, index: usize, scratch: &mut SimScratch) -> Option<SimFrame> {
-        let map_from_camera = self.true_base.get(index)?.isometry() * self.base_from_camera;
+        let sway = self.config.mount.body_sway(index as f64 / self.config.trajectory.frame_rate_hz);
+        let map_from_camera = self.true_base.get(index)?.isometry() * sway * self.base_from_camera;
         let odom_from_camera = self.odom_base.get(index)?.isometry() * self.base_from_camera;
         let camera = &self.config.camera;
         self.renderer.render(camera, &map_from_camera, &mut scratch.ideal);

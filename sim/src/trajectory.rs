@@ -42,11 +42,17 @@ pub struct MountConfig {
     pub tilt_deg: f64,
     /// Forward offset from `base_link` \[m\]. Default `0.1`.
     pub forward_m: f64,
+    /// Amplitude of the body's rocking in pitch and roll, which the
+    /// odometry does not report \[deg\]. Default `0`.
+    pub body_sway_deg: f64,
+    /// Period of the rocking in pitch (roll's is 1.37 times as long, so
+    /// the two never lock) \[s\]. Default `1.5`.
+    pub body_sway_period_s: f64,
 }
 
 impl Default for MountConfig {
     fn default() -> Self {
-        Self { height_m: 0.45, tilt_deg: 0.0, forward_m: 0.1 }
+        Self { height_m: 0.45, tilt_deg: 0.0, forward_m: 0.1, body_sway_deg: 0.0, body_sway_period_s: 1.5 }
     }
 }
 
@@ -64,6 +70,19 @@ impl MountConfig {
             Translation3::new(self.forward_m, 0.0, self.height_m),
             UnitQuaternion::from_rotation_matrix(&(tilt * optical)),
         )
+    }
+
+    /// The body's rocking at time `t_s`, about `base_link`'s origin on the floor.
+    pub fn body_sway(&self, t_s: f64) -> Isometry3<f64> {
+        let period = self.body_sway_period_s;
+        if self.body_sway_deg == 0.0 || !self.body_sway_deg.is_finite() || !period.is_finite() || period <= 0.0 {
+            return Isometry3::identity();
+        }
+        let phase = std::f64::consts::TAU * t_s / self.body_sway_period_s;
+        let amplitude = self.body_sway_deg.to_radians();
+        let pitch = amplitude * phase.sin();
+        let roll = amplitude * (phase / 1.37 + 1.0).sin();
+        Isometry3::rotation(Vector3::new(roll, pitch, 0.0))
     }
 }
 

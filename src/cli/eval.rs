@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use image::{Rgb, RgbImage};
 use serde_json::json;
+use stairway::eval::families::Family;
 use stairway::eval::{self, Case};
 use stairway::input::tum::TumRecording;
 use stairway::output::sim_recording::TruthFile;
@@ -25,6 +26,11 @@ pub struct EvalArgs {
     /// Folder of the paper trials.
     #[arg(long, default_value = "maps/paper-trials")]
     pub trials: PathBuf,
+    /// With `paper-trials`, only these sets (comma-separated): `trials`,
+    /// `random`, `walled`, `one_side_open`, `balustrade`, `oblique`, `tall`.
+    /// Default: all.
+    #[arg(long, value_delimiter = ',')]
+    pub sets: Vec<String>,
 }
 
 const LABELS: [&str; 4] = ["step height [cm]", "step depth [cm]", "width [cm]", "pitch [deg]"];
@@ -34,7 +40,7 @@ const SCALE: [f64; 4] = [100.0, 100.0, 100.0, 1.0];
 pub fn run(args: &EvalArgs) -> Result<()> {
     let models = ModelConfig::default();
     let sets: Vec<(&str, Vec<Case>)> = if args.what == "paper-trials" {
-        vec![("trials", eval::paper_trials(&args.trials, &models)?), ("random", eval::random_set(&models)?)]
+        paper_sets(args, &models)?
     } else {
         vec![("recording", recording(Path::new(&args.what), &models)?)]
     };
@@ -45,10 +51,8 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         let mut out = json!({});
         for (name, cases) in &sets {
             out[name] = json!(cases);
-            if let Some((mean, _)) = eval::summary(cases) {
-                out["mean_abs_error"][name] = json!({
-                    "step_height_m": mean[0], "step_depth_m": mean[1], "width_m": mean[2], "pitch_deg": mean[3],
-                });
+            if let Some(figures) = eval::set_summary(cases) {
+                out["mean_abs_error"][name] = figures;
             }
         }
         println!("{out}");
@@ -59,6 +63,26 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     }
     println!("convergence (Fig. 5): {}", plot.display());
     Ok(())
+}
+
+/// The sets `--sets` names (all by default), in report order.
+fn paper_sets<'a>(args: &EvalArgs, models: &ModelConfig) -> Result<Vec<(&'a str, Vec<Case>)>> {
+    let all = ["trials", "random"].into_iter().chain(Family::ALL.map(Family::key));
+    if let Some(unknown) = args.sets.iter().find(|s| !all.clone().any(|k| k == s.as_str())) {
+        anyhow::bail!("--sets: no set {unknown:?}; the sets are {}", all.collect::<Vec<_>>().join(", "));
+    }
+    let wanted = |name: &str| args.sets.is_empty() || args.sets.iter().any(|s| s == name);
+    let mut sets = Vec::new();
+    if wanted("trials") {
+        sets.push(("trials", eval::paper_trials(&args.trials, models)?));
+    }
+    if wanted("random") {
+        sets.push(("random", eval::random_set(models)?));
+    }
+    for family in Family::ALL.into_iter().filter(|f| wanted(f.key())) {
+        sets.push((family.key(), eval::family_set(family, models)?));
+    }
+    Ok(sets)
 }
 
 /// The stairways of a recording's `truth.json` against the models from
@@ -120,7 +144,7 @@ fn print_table(set: &str, cases: &[Case]) {
     for l in LABELS {
         print!("{l:>22}");
     }
-    println!();
+    println!("{:>12}{:>16}", "steps", "seen f/h/sides");
     for c in cases {
         print!("{:<22}{:>5}", c.name, c.observations);
         for k in 0..4 {
@@ -130,7 +154,11 @@ fn print_table(set: &str, cases: &[Case]) {
             };
             print!("{cell:>22}");
         }
-        println!();
+        let steps = c.step_count.map_or("-".to_string(), |n| n.to_string());
+        let seen = c.seen.map_or("-".to_string(), |s| {
+            format!("{}/{}/{}", if s.foot { "y" } else { "n" }, if s.head { "y" } else { "n" }, s.sides)
+        });
+        println!("{:>12}{seen:>16}", format!("{steps} ({})", c.truth_step_count));
     }
     if let Some((mean, std)) = eval::summary(cases) {
         print!("{:<27}", "mean abs error (std)");

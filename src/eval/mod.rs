@@ -1,6 +1,8 @@
 //! The paper's evaluation (Table I and Fig. 5) on simulated stairways:
 //! detection, tracking and modeling against each scene's ground truth.
 
+pub mod families;
+
 use std::path::Path;
 
 use nalgebra::Isometry3;
@@ -8,7 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::Serialize;
 use stairway_plugin::{
-    DepthImage, DetectorConfig, ModelConfig, PinholeCamera, StairEdgeDetector, StairwayModel, StairwayTracker,
+    DepthImage, DetectorConfig, ModelConfig, PinholeCamera, Seen, StairEdgeDetector, StairwayModel, StairwayTracker,
 };
 
 use stairway_sim::building::{self, Building, StairTruth};
@@ -103,6 +105,16 @@ pub struct Case {
     pub truth: [f64; 4],
     /// Models reported in the sequence.
     pub models: usize,
+    /// Steps modeled, if a model came out.
+    pub step_count: Option<u32>,
+    /// Steps of the truth.
+    pub truth_step_count: u32,
+    /// What the model saw of the flight, if a model came out.
+    pub seen: Option<Seen>,
+    /// Frames read, and frames with a detection.
+    pub frames: usize,
+    /// Frames with a detection.
+    pub detections: usize,
     /// Convergence of the main model: observations and `[h, d, W, P]`.
     #[serde(skip)]
     pub convergence: Vec<(usize, [f64; 4])>,
@@ -133,8 +145,37 @@ pub fn evaluate(name: &str, result: &SequenceResult, truth: &StairTruth) -> Case
         estimate: model.map(|m| [m.step_height_m, m.step_depth_m, m.width_m(), m.pitch_deg]),
         truth: truth_row(truth),
         models: result.models.len(),
+        step_count: model.map(|m| m.step_count),
+        truth_step_count: truth.step_count,
+        seen: model.map(|m| m.seen),
+        frames: result.frames,
+        detections: result.detections,
         convergence: result.convergence.clone(),
     }
+}
+
+/// A set's figures for `stairway eval --json`: the mean absolute errors
+/// (width over the cases whose two sides were both seen, when any case
+/// says what it saw), `width_cases`, and `step_count_exact` over the cases
+/// whose head was seen.
+pub fn set_summary(cases: &[Case]) -> Option<serde_json::Value> {
+    let (mean, _) = summary(cases)?;
+    let both_sides: Vec<Case> = cases.iter().filter(|c| c.seen.is_some_and(|s| s.sides == 2)).cloned().collect();
+    let width = summary(&both_sides).map(|(m, _)| m[2]);
+    let headed: Vec<&Case> = cases.iter().filter(|c| c.seen.is_some_and(|s| s.head)).collect();
+    let exact = headed.iter().filter(|c| c.step_count == Some(c.truth_step_count)).count();
+    Some(serde_json::json!({
+        "step_height_m": mean[0],
+        "step_depth_m": mean[1],
+        "width_m": width,
+        "width_all_m": mean[2],
+        "pitch_deg": mean[3],
+        "width_cases": both_sides.len(),
+        "step_count_exact": (!headed.is_empty()).then(|| exact as f64 / headed.len() as f64),
+        "head_seen_cases": headed.len(),
+        "cases": cases.len(),
+        "modeled": cases.iter().filter(|c| c.estimate.is_some()).count(),
+    }))
 }
 
 /// Mean and standard deviation of the absolute errors over cases with an estimate.
@@ -272,6 +313,11 @@ size_m = [7.3, 8.3, 0.2]
         far = last + 2.5,
     );
     (text, camera_height)
+}
+
+/// The seeded flights of one scene family.
+pub fn family_set(family: families::Family, models: &ModelConfig) -> anyhow::Result<Vec<Case>> {
+    evaluate_all(families::jobs(family)?, models)
 }
 
 /// The 20 seeded random flights.

@@ -22,7 +22,7 @@
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
-use stairway_plugin::BoxSize;
+use stairway_plugin::{BoxSize, Seen};
 
 use super::schema::{Contributor, FleetStairway, FleetState, StairwayReport};
 use crate::report::ReportStdErrors;
@@ -263,9 +263,12 @@ impl FleetMap {
         // Inverse-variance weighting. A zero error counts as `floor` (no
         // estimate is exact); an unknown one as ten times the value, so it
         // weighs little but still counts when it is all there is.
-        let fused = |value: &dyn Fn(&StairwayReport) -> f64, se: &dyn Fn(&StairwayReport) -> f64, floor: f64| {
+        let fused_over = |reports: &[&StairwayReport],
+                          value: &dyn Fn(&StairwayReport) -> f64,
+                          se: &dyn Fn(&StairwayReport) -> f64,
+                          floor: f64| {
             let (mut sw, mut swx) = (0.0, 0.0);
-            for r in &reports {
+            for r in reports {
                 let s = se(r);
                 let s = if s.is_finite() && s > 0.0 {
                     s
@@ -280,9 +283,20 @@ impl FleetMap {
             }
             (swx / sw, (1.0 / sw).sqrt())
         };
+        let fused = |value: &dyn Fn(&StairwayReport) -> f64, se: &dyn Fn(&StairwayReport) -> f64, floor: f64| {
+            fused_over(&reports, value, se, floor)
+        };
+        // A width seen from both sides is a measure; any other is a lower bound, left out when a measure exists.
+        let measured: Vec<&StairwayReport> = reports.iter().copied().filter(|r| r.seen.sides == 2).collect();
+        let widths = if measured.is_empty() { &reports } else { &measured };
+        let seen = Seen {
+            foot: reports.iter().any(|r| r.seen.foot),
+            head: reports.iter().any(|r| r.seen.head),
+            sides: reports.iter().map(|r| r.seen.sides).max().unwrap_or(0),
+        };
         let (h, h_se) = fused(&|r| r.step_height_m, &|r| r.std_error.step_height_m, 1e-3);
         let (d, d_se) = fused(&|r| r.step_depth_m, &|r| r.std_error.step_depth_m, 1e-3);
-        let (w, w_se) = fused(&|r| r.size_m.width, &|r| r.std_error.width_m, 5e-3);
+        let (w, w_se) = fused_over(widths, &|r| r.size_m.width, &|r| r.std_error.width_m, 5e-3);
         let (p, p_se) = fused(&|r| r.pitch_deg, &|r| r.std_error.pitch_deg, 0.05);
         let point = |f: &dyn Fn(&StairwayReport) -> [f64; 3]| [0, 1, 2].map(|k| by_obs(&|r| f(r)[k]));
         // The mean direction of ascent, weighted by observations.
@@ -304,6 +318,7 @@ impl FleetMap {
             top_m: point(&|r| r.top_m),
             std_error: ReportStdErrors { step_height_m: h_se, step_depth_m: d_se, width_m: w_se, pitch_deg: p_se },
             converged: reports.iter().any(|r| r.converged),
+            seen,
             bottom_floor: None,
             top_floor: None,
             traversable: BTreeMap::new(),
@@ -362,6 +377,7 @@ mod tests {
             top_m: [x + 1.5, 1.0, 2.0],
             std_error: ReportStdErrors { step_height_m: se, step_depth_m: 0.01, width_m: 0.05, pitch_deg: 1.0 },
             converged: true,
+            seen: Seen::WHOLE,
             bottom_floor: Some(0),
             top_floor: None,
             traversable: BTreeMap::new(),

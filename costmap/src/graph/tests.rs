@@ -23,6 +23,7 @@ fn portal(bottom_floor: usize, top_floor: usize, from: [f64; 2], to: [f64; 2], h
         pitch_deg: (h / 0.28f64).atan().to_degrees(),
         step_count: 15,
         std_error: StdErrors { step_height_m: 0.0, step_depth_m: 0.0, width_m: 0.0, pitch_deg: 0.0 },
+        seen: stairway_plugin::Seen::WHOLE,
     }
 }
 

@@ -57,6 +57,7 @@ macro_rules! with_simd {
 }
 
 mod canny;
+pub mod extent;
 mod flight;
 mod hough;
 mod lines;
@@ -195,6 +196,15 @@ pub struct EdgeLine {
     pub ends_in_camera: [Point3<f64>; 2],
     /// How many 3D points support it.
     pub support: usize,
+    /// What each end met, in the order of `ends_in_camera`.
+    pub ends_seen: [extent::EndSeen; 2],
+}
+
+impl EdgeLine {
+    /// Where the nosing stops at both ends, when both were observed: the edge seen whole.
+    pub fn whole(&self) -> Option<[Point3<f64>; 2]> {
+        Some([self.ends_seen[0].point()?, self.ends_seen[1].point()?])
+    }
 }
 
 /// The stair edges of one frame, in the camera's optical frame.
@@ -210,6 +220,10 @@ pub struct EdgeObservation {
     pub pitch_rad: f64,
     /// Bounding box of the kept lines `[u_min, v_min, u_max, v_max]` \[px\].
     pub bbox_px: [f32; 4],
+    /// A point on a landing seen beyond the top edge, if one was (the head).
+    pub head_in_camera: Option<Point3<f64>>,
+    /// A point on the floor seen before the bottom edge, one rise below it, if one was (the foot).
+    pub foot_in_camera: Option<Point3<f64>>,
 }
 
 impl EdgeObservation {
@@ -386,8 +400,11 @@ impl StairEdgeDetector {
         if c.overlap_window_only {
             self.lines.remeasure_within(flight::overlap_window(&self.stages.kept), depth, camera);
         }
-        let observed = Self::observe(&self.config, &self.lines.kept, &up);
+        let mut observed = Self::observe(&self.config, &self.lines.kept, &up);
         self.rejection = observed.as_ref().err().copied();
+        if let Ok(observation) = observed.as_mut() {
+            survey(observation, (depth, camera), &up, self.config.boundary_px);
+        }
         Ok(observed.ok())
     }
 
@@ -439,10 +456,53 @@ impl StairEdgeDetector {
         if pitch_deg < config.min_pitch_deg || pitch_deg > config.max_pitch_deg {
             return Err(Rejection::Pitch { pitch_deg });
         }
-        let lines =
-            kept.iter().map(|e| EdgeLine { image: e.image, ends_in_camera: e.ends, support: e.points.len() }).collect();
-        Ok(EdgeObservation { points_in_camera: points, lines, plane, pitch_rad: pitch, bbox_px: bbox })
+        let lines = kept
+            .iter()
+            .map(|e| EdgeLine {
+                image: e.image,
+                ends_in_camera: e.ends,
+                support: e.points.len(),
+                ends_seen: [extent::EndSeen::Cut; 2],
+            })
+            .collect();
+        Ok(EdgeObservation {
+            points_in_camera: points,
+            lines,
+            plane,
+            pitch_rad: pitch,
+            bbox_px: bbox,
+            head_in_camera: None,
+            foot_in_camera: None,
+        })
     }
+}
+
+/// What of the flight `observation` saw in `depth`: each edge's ends, the
+/// head and the foot (see [`extent`]).
+fn survey(
+    observation: &mut EdgeObservation,
+    (depth, camera): (&DepthImage, &PinholeCamera),
+    up: &Vector3<f64>,
+    boundary_px: usize,
+) {
+    // How far the fit's end may fall short of the nosing's: the boundary
+    // removal's pixels and one more for the segment's end, at the end's depth.
+    let reach = |p: &Point3<f64>| (boundary_px as f64 + 1.0) * p.z / camera.fx;
+    for line in &mut observation.lines {
+        let [a, b] = line.ends_in_camera;
+        let Some(along) = (b - a).try_normalize(1e-9) else { continue };
+        line.ends_seen = [
+            extent::classify_end(depth, camera, a, -along, reach(&a)),
+            extent::classify_end(depth, camera, b, along, reach(&b)),
+        ];
+    }
+    let midpoints = || observation.lines.iter().map(|l| nalgebra::center(&l.ends_in_camera[0], &l.ends_in_camera[1]));
+    let Some(rhythm) = extent::Rhythm::of(midpoints(), &observation.plane.normal, up) else { return };
+    let height = |p: &Point3<f64>| p.coords.dot(up);
+    let top = midpoints().max_by(|a, b| height(a).total_cmp(&height(b)));
+    let bottom = midpoints().min_by(|a, b| height(a).total_cmp(&height(b)));
+    observation.head_in_camera = top.and_then(|t| extent::head(depth, camera, t, &rhythm, up));
+    observation.foot_in_camera = bottom.and_then(|b| extent::foot(depth, camera, b, &rhythm, up));
 }
 
 /// Whether `depth` fits usable intrinsics `camera`.

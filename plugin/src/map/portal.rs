@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{StairwayModel, StdErrors};
+use crate::model::{Seen, StairwayModel, StdErrors};
 
 /// A stairway as a passage between floors, with the parameters a robot's
 /// limits are checked against.
@@ -34,6 +34,10 @@ pub struct Portal {
     pub step_count: u32,
     /// Standard errors of h, d, W and P; zero for surveyed ground truth.
     pub std_error: StdErrors,
+    /// What was seen of the flight: without its head, `step_count` is a
+    /// lower bound; without both sides, `width_m` is. Absent reads as whole.
+    #[serde(default = "Seen::whole")]
+    pub seen: Seen,
 }
 
 impl Portal {
@@ -52,6 +56,7 @@ impl Portal {
             pitch_deg: model.pitch_deg,
             step_count: model.step_count,
             std_error: model.std_error,
+            seen: model.seen,
         }
     }
 

@@ -133,6 +133,7 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
         plane_normal: [normal.x, normal.y, normal.z],
         edges_m,
         estimate,
+        seen: Default::default(),
         differences_m: differences.map(|(h, d)| [h, d]),
         std_error: StdErrors {
             step_height_m: se_h,

@@ -167,7 +167,10 @@ pub enum StepEstimate {
 }
 
 /// Observations whose edge lengths give the width; with fewer, the
-/// aggregate's extent does.
+/// aggregate's extent does. Once both sides of the flight have been seen
+/// ([`Seen::sides`]), the lengths of the edges seen whole give it
+/// ([`WidthSource::WholeEdges`]); until then any frame's longest edge
+/// does, a lower bound.
 pub const MIN_WIDTH_OBSERVATIONS: u64 = 5;
 
 /// Where a model's width comes from.
@@ -179,7 +182,41 @@ pub enum WidthSource {
     Aggregate,
     /// The most common length of each observation's longest edge (see [`EdgeLengths::mode_width`]).
     EdgeLengths,
+    /// The most common length of the edges seen whole, both ends observed:
+    /// used once both sides of the flight have been seen.
+    WholeEdges,
 }
+
+/// How much of a flight was seen, over its observations.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Seen {
+    /// The floor before the first riser was seen.
+    pub foot: bool,
+    /// A landing or floor beyond the last nosing was seen: the flight ends there.
+    pub head: bool,
+    /// How many of the flight's two side ends were observed, not cut off (0, 1 or 2).
+    pub sides: u8,
+}
+
+impl Seen {
+    /// A flight seen whole: foot, head and both sides.
+    pub const WHOLE: Seen = Seen { foot: true, head: true, sides: 2 };
+
+    /// [`Seen::WHOLE`], for serde defaults: an entry that does not say what
+    /// was seen is taken at its word, as surveyed.
+    pub fn whole() -> Seen {
+        Seen::WHOLE
+    }
+}
+
+/// Observations that must agree before a side, the foot or the head counts
+/// as seen: one frame's misreading (a dropout taken for a gap) is not enough.
+pub const MIN_SEEN_OBSERVATIONS: u32 = 3;
+
+/// A floor reading counts as the floor the robot stands on within this
+/// height of it \[m\]: the quantisation of a reading 2 m away (1.2 cm) and
+/// the odometry's height error over a sweep.
+const FOOT_FLOOR_M: f64 = 0.04;
 
 /// Standard errors of a model's parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -238,6 +275,11 @@ pub struct StairwayModel {
     /// Where the width comes from.
     #[serde(default)]
     pub width_source: WidthSource,
+    /// How much of the flight was seen. Where both sides were, `size_m.width`
+    /// is the observed width; otherwise it is a lower bound. Where the head
+    /// was not, the flight may go on beyond `step_count`.
+    #[serde(default)]
+    pub seen: Seen,
     /// Voxels in the aggregate.
     pub voxels: usize,
     /// Voxels left after outlier removal and RANSAC.
@@ -298,6 +340,89 @@ pub struct Stairway {
     history: Vec<Parameters>,
     #[serde(default)]
     lengths: EdgeLengths,
+    #[serde(default)]
+    extent: Extent,
+}
+
+/// What the observations of one stairway saw of it (see [`Seen`]).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct Extent {
+    /// The longest edge seen whole of each observation that saw one.
+    whole: EdgeLengths,
+    /// Observations that saw the left and the right end (seen from the foot) of an edge.
+    sides: [u32; 2],
+    /// Observations that saw the floor before the first riser.
+    foot: u32,
+    /// Heights of the landings seen beyond the top edge, in centimetre bins.
+    head_cm: std::collections::BTreeMap<i32, u32>,
+}
+
+impl Extent {
+    fn absorb(&mut self, other: &Extent) {
+        self.whole.absorb(&other.whole);
+        self.sides = [self.sides[0] + other.sides[0], self.sides[1] + other.sides[1]];
+        self.foot += other.foot;
+        for (&k, &n) in &other.head_cm {
+            *self.head_cm.entry(k).or_default() += n;
+        }
+    }
+
+    /// One observation's share, with the camera at `map_from_camera` and the robot's floor at `floor_z`.
+    fn add(&mut self, observation: &EdgeObservation, map_from_camera: &Isometry3<f64>, floor_z: f64, low: f64) {
+        let normal = map_from_camera.rotation * observation.plane.normal;
+        let n = if normal.z < 0.0 { -normal } else { normal };
+        let Some(ascent) = (-Vector3::new(n.x, n.y, 0.0)).try_normalize(1e-9) else { return };
+        let left = Vector3::z().cross(&ascent);
+        let centre = map_from_camera * observation.centroid_in_camera();
+        let mut sides = [false; 2];
+        let mut longest_whole = 0.0f64;
+        for line in &observation.lines {
+            let [a, b] = line.ends_in_camera.map(|p| map_from_camera * p);
+            if (a.z + b.z) / 2.0 < low {
+                continue;
+            }
+            for end in line.ends_seen.iter().filter_map(|e| e.point()) {
+                let side = if (map_from_camera * end - centre).dot(&left) > 0.0 { 0 } else { 1 };
+                sides[side] = true;
+            }
+            if let Some([p, q]) = line.whole() {
+                let (p, q) = (map_from_camera * p, map_from_camera * q);
+                longest_whole = longest_whole.max((p.x - q.x).hypot(p.y - q.y));
+            }
+        }
+        for (count, seen) in self.sides.iter_mut().zip(sides) {
+            *count += u32::from(seen);
+        }
+        if longest_whole > 0.0 {
+            self.whole.add(longest_whole);
+        }
+        if observation.foot_in_camera.is_some_and(|p| ((map_from_camera * p).z - floor_z).abs() <= FOOT_FLOOR_M) {
+            self.foot += 1;
+        }
+        if let Some(p) = observation.head_in_camera {
+            let z = (map_from_camera * p).z;
+            if z.is_finite() && z.abs() < 1e4 {
+                *self.head_cm.entry((z * 100.0).round() as i32).or_default() += 1;
+            }
+        }
+    }
+
+    /// What was seen of the flight `model` describes.
+    fn seen(&self, model: &StairwayModel) -> Seen {
+        let enough = |n: u32| n >= MIN_SEEN_OBSERVATIONS;
+        let half = model.step_height_m / 2.0;
+        let (lo, hi) = (model.top_m[2] - half, model.top_m[2] + half);
+        let head: u32 = if lo.is_finite() && hi.is_finite() && lo.abs() < 1e4 && hi.abs() < 1e4 {
+            self.head_cm.range((lo * 100.0).ceil() as i32..=(hi * 100.0).floor() as i32).map(|(_, &n)| n).sum()
+        } else {
+            0
+        };
+        Seen {
+            foot: enough(self.foot),
+            head: enough(head),
+            sides: self.sides.iter().filter(|&&n| enough(n)).count() as u8,
+        }
+    }
 }
 
 /// The longest step edge of each observation, as a histogram of 5 mm bins
@@ -401,6 +526,7 @@ impl Stairway {
             model: None,
             history: Vec::new(),
             lengths: EdgeLengths::default(),
+            extent: Extent::default(),
         }
     }
 
@@ -547,6 +673,7 @@ impl StairwayTracker {
             .map(|[a, b]| (a.x - b.x).hypot(a.y - b.y))
             .fold(0.0, f64::max);
         s.lengths.add(longest);
+        s.extent.add(observation, map_from_camera, floor_z_m, low);
         s.observations += 1;
         s.since_refit += 1;
         s.centroid_sum += centroid.coords;
@@ -592,12 +719,19 @@ impl StairwayTracker {
         }
         let fitted = fit_model(&s.grid, s.floor_z(), &config, s.id as u64);
         let Some(mut model) = fitted else { return };
-        if s.lengths.len() >= MIN_WIDTH_OBSERVATIONS {
-            if let Some((w, se)) = s.lengths.mode_width() {
-                model.size_m.width = w;
-                model.std_error.width_m = se;
-                model.width_source = WidthSource::EdgeLengths;
-            }
+        model.seen = s.extent.seen(&model);
+        let whole = (model.seen.sides == 2 && s.extent.whole.len() >= MIN_WIDTH_OBSERVATIONS)
+            .then(|| s.extent.whole.mode_width())
+            .flatten()
+            .map(|w| (w, WidthSource::WholeEdges));
+        let any = (s.lengths.len() >= MIN_WIDTH_OBSERVATIONS)
+            .then(|| s.lengths.mode_width())
+            .flatten()
+            .map(|w| (w, WidthSource::EdgeLengths));
+        if let Some(((w, se), source)) = whole.or(any) {
+            model.size_m.width = w;
+            model.std_error.width_m = se;
+            model.width_source = source;
         }
         model.id = s.id;
         model.observations = s.observations;
@@ -644,6 +778,7 @@ impl StairwayTracker {
             keep.centroid_sum += absorbed.centroid_sum;
             keep.floor_sum += absorbed.floor_sum;
             keep.lengths.absorb(&absorbed.lengths);
+            keep.extent.absorb(&absorbed.extent);
             keep.history.clear();
             self.refit(i);
         }
@@ -784,7 +919,15 @@ mod tests {
                 Point3::new(rng.random_range(-1.0..3.0), rng.random_range(-2.0..2.0), rng.random_range(0.1..1.5))
             }));
             let plane = crate::detect::Plane::fit(&points).unwrap();
-            EdgeObservation { points_in_camera: points, lines: Vec::new(), plane, pitch_rad: 0.0, bbox_px: [0.0; 4] }
+            EdgeObservation {
+                points_in_camera: points,
+                lines: Vec::new(),
+                plane,
+                pitch_rad: 0.0,
+                bbox_px: [0.0; 4],
+                head_in_camera: None,
+                foot_in_camera: None,
+            }
         };
         let run = |prune_after_observations: usize| {
             let config = ModelConfig { prune_after_observations, ..ModelConfig::default() };
@@ -813,7 +956,15 @@ mod tests {
         let as_observation = |grid: &VoxelGrid| {
             let points: Vec<Point3<f64>> = grid.centroids().into_iter().map(|(_, p)| p).collect();
             let plane = crate::detect::Plane::fit(&points).unwrap();
-            EdgeObservation { points_in_camera: points, lines: Vec::new(), plane, pitch_rad: 0.0, bbox_px: [0.0; 4] }
+            EdgeObservation {
+                points_in_camera: points,
+                lines: Vec::new(),
+                plane,
+                pitch_rad: 0.0,
+                bbox_px: [0.0; 4],
+                head_in_camera: None,
+                foot_in_camera: None,
+            }
         };
         let a = as_observation(&flight([0.0, 0.0], 0.0, 0.0, (0.18, 0.28, 1.0, 6), 1));
         let b = as_observation(&flight([10.0, 5.0], 1.5, 0.0, (0.2, 0.25, 0.9, 5), 2));

@@ -207,18 +207,100 @@ pub struct Stair {
     /// Thickness of an open-riser tread slab \[m\]. Default `0.04`.
     #[serde(default = "default_tread_thickness_m")]
     pub tread_thickness_m: f64,
-    /// Walls along both sides of the flight, up to the top floor's ceiling. Default `false`.
+    /// Walls along the sides of the flight, up to the top floor's ceiling:
+    /// `true` (both), `false`, `"left"` or `"right"` (seen from the foot). Default `false`.
     #[serde(default)]
-    pub side_walls: bool,
-    /// Railings (posts and an inclined top rail) along both sides. Default `false`.
+    pub side_walls: Sides,
+    /// Railings (posts and an inclined top rail) along the sides: `true`,
+    /// `false`, `"left"` or `"right"`. Default `false`.
     #[serde(default)]
-    pub railings: bool,
+    pub railings: Sides,
+    /// Balusters under the railings, this far apart along the flight \[m\]
+    /// (a balustrade); `0` for posts at every other step only. Default `0`.
+    #[serde(default)]
+    pub baluster_spacing_m: f64,
     /// Depth of the landing slab beyond the last riser \[m\]. Default `1.0`.
     #[serde(default = "default_landing_m")]
     pub top_landing_m: f64,
     /// A landing part-way up the flight. Default: none.
     #[serde(default)]
     pub mid_landing: Option<MidLanding>,
+}
+
+/// Which sides of a flight something runs along, seen from its foot. In a
+/// building file, `true`, `false`, `"both"`, `"none"`, `"left"` or `"right"`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Sides {
+    /// Neither side.
+    #[default]
+    None,
+    /// The left side only (positive across the ascent).
+    Left,
+    /// The right side only.
+    Right,
+    /// Both sides.
+    Both,
+}
+
+impl Sides {
+    /// The sides it covers, as signs across the ascent (`1.0` left, `-1.0` right).
+    pub fn signs(self) -> &'static [f64] {
+        match self {
+            Self::None => &[],
+            Self::Left => &[1.0],
+            Self::Right => &[-1.0],
+            Self::Both => &[-1.0, 1.0],
+        }
+    }
+
+    /// Whether it covers any side.
+    pub fn any(self) -> bool {
+        self != Self::None
+    }
+}
+
+impl From<bool> for Sides {
+    fn from(both: bool) -> Self {
+        if both {
+            Self::Both
+        } else {
+            Self::None
+        }
+    }
+}
+
+impl Serialize for Sides {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Self::None => serializer.serialize_bool(false),
+            Self::Both => serializer.serialize_bool(true),
+            Self::Left => serializer.serialize_str("left"),
+            Self::Right => serializer.serialize_str("right"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Sides {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Flag(bool),
+            Name(String),
+        }
+        match Raw::deserialize(deserializer)? {
+            Raw::Flag(b) => Ok(b.into()),
+            Raw::Name(name) => match name.as_str() {
+                "both" => Ok(Self::Both),
+                "none" => Ok(Self::None),
+                "left" => Ok(Self::Left),
+                "right" => Ok(Self::Right),
+                other => Err(serde::de::Error::custom(format!(
+                    "sides {other:?}: expected true, false, \"both\", \"none\", \"left\" or \"right\""
+                ))),
+            },
+        }
+    }
 }
 
 /// A flat landing inside a straight flight.

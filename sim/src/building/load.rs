@@ -224,6 +224,12 @@ impl Validator<'_> {
                 return Err(self.fail(key("nosing_m"), s.nosing_m, "must be at least 0 and less than run_m"));
             }
             self.length(key("tread_thickness_m"), s.tread_thickness_m, 0.0, s.rise_m)?;
+            // 5 cm: balusters are 3 cm thick; closer would make a wall of them (and, on a
+            // long flight, a box count without bound).
+            let spacing = s.baluster_spacing_m;
+            if !(spacing == 0.0 || (spacing.is_finite() && (0.05..=5.0).contains(&spacing))) {
+                return Err(self.fail(key("baluster_spacing_m"), spacing, "must be 0 or 0.05..=5 m"));
+            }
             if !(s.top_landing_m.is_finite() && (0.0..=50.0).contains(&s.top_landing_m)) {
                 return Err(self.fail(key("top_landing_m"), s.top_landing_m, "must be 0..=50 m"));
             }

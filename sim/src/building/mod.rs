@@ -9,7 +9,8 @@ mod solids;
 mod stairs;
 
 pub use description::{
-    Building, Door, Floor, FurnitureItem, FurnitureKind, MidLanding, Obstacle, Path, Place, Ramp, Stair, View, Wall,
+    Building, Door, Floor, FurnitureItem, FurnitureKind, MidLanding, Obstacle, Path, Place, Ramp, Sides, Stair, View,
+    Wall,
 };
 pub use load::{load, load_dir, parse, BuildingError};
 pub use occupancy::{portal_of, SurveyedMap};

@@ -83,6 +83,7 @@ pub fn portal_of(t: &StairTruth, bottom_floor: usize, top_floor: usize) -> Porta
         pitch_deg: t.pitch_deg,
         step_count: t.step_count,
         std_error: StdErrors { step_height_m: 0.0, step_depth_m: 0.0, width_m: 0.0, pitch_deg: 0.0 },
+        seen: stairway_plugin::Seen::WHOLE,
     }
 }
 

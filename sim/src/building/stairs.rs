@@ -121,17 +121,14 @@ pub(crate) fn solids(stair: &Stair, floor_z: f64, top_floor_height_m: f64) -> Ve
             out.push((stringer(&f, side * (hw + 0.03), s[n - 1], n as f64 * rise, pitch), false));
         }
     }
-    if stair.side_walls {
-        let height = n as f64 * rise + top_floor_height_m;
-        for side in [-1.0, 1.0] {
-            let y = side * (hw + 0.06);
-            out.push((f.solid([-0.1, y - 0.06, 0.0], [end, y + 0.06, height]), false));
-        }
+    let height = n as f64 * rise + top_floor_height_m;
+    for side in stair.side_walls.signs() {
+        let y = side * (hw + 0.06);
+        out.push((f.solid([-0.1, y - 0.06, 0.0], [end, y + 0.06, height]), false));
     }
-    if stair.railings {
-        for side in [-1.0, 1.0] {
-            out.extend(railing(&f, &s, side * (hw + 0.03), rise, pitch).into_iter().map(|r| (r, false)));
-        }
+    for side in stair.railings.signs() {
+        let rail = railing(&f, &s, side * (hw + 0.03), rise, pitch, stair.baluster_spacing_m);
+        out.extend(rail.into_iter().map(|r| (r, false)));
     }
     out
 }
@@ -144,12 +141,29 @@ fn stringer(f: &Frame, across: f64, run: f64, rise: f64, pitch: f64) -> Solid {
     solid
 }
 
-fn railing(f: &Frame, s: &[f64], across: f64, rise: f64, pitch: f64) -> Vec<Solid> {
+/// Posts at every other step and an inclined top rail, `HEIGHT` above the
+/// nosings; with `baluster_spacing_m > 0`, balusters that far apart as well
+/// (each standing on the tread it rises from).
+fn railing(f: &Frame, s: &[f64], across: f64, rise: f64, pitch: f64, baluster_spacing_m: f64) -> Vec<Solid> {
     const HEIGHT: f64 = 0.9;
+    /// A baluster's square section \[m\] (turned wooden ones are 3-5 cm).
+    const BALUSTER_M: f64 = 0.03;
     let mut out = Vec::new();
     for (i, along) in s.iter().enumerate().step_by(2) {
         let top = (i + 1) as f64 * rise;
         out.push(f.solid([along + 0.1, across - 0.02, top], [along + 0.14, across + 0.02, top + HEIGHT]));
+    }
+    if baluster_spacing_m > 0.0 {
+        let last = s[s.len() - 1];
+        let mut along = s[0] + baluster_spacing_m / 2.0;
+        while along < last + baluster_spacing_m / 2.0 {
+            // The tread under this point: the last riser at or before it.
+            let step = s.iter().rposition(|&r| r <= along).unwrap_or(0);
+            let top = (step + 1) as f64 * rise;
+            let half = BALUSTER_M / 2.0;
+            out.push(f.solid([along - half, across - half, top], [along + half, across + half, top + HEIGHT]));
+            along += baluster_spacing_m;
+        }
     }
     let (first, last) = (s[0] + 0.12, s[s.len() - 1] + 0.12);
     let (z0, z1) = (rise + HEIGHT, s.len() as f64 * rise + HEIGHT);
