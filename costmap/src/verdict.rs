@@ -190,7 +190,9 @@ fn check(l: &Limit, sigmas: f64) -> (Check, Option<String>) {
     };
     let se = if l.std_error.is_finite() { l.std_error.max(0.0) } else { f64::INFINITY };
     let margin = if margin.is_nan() { f64::NEG_INFINITY } else { margin };
-    let (outcome, probability) = if l.partial.is_some() && bound_may_pass(l, margin) {
+    // The unseen part that leaves this check open, if any.
+    let open = l.partial.filter(|_| bound_may_pass(l, margin));
+    let (outcome, probability) = if open.is_some() {
         // A lower bound beyond a `Max` limit fails as a measure would; within
         // it, or short of a `Min` limit, the unseen rest decides, with no
         // measure of how likely either way is.
@@ -210,7 +212,7 @@ fn check(l: &Limit, sigmas: f64) -> (Check, Option<String>) {
             Bound::Max => format!("{} {v:.digits$} {unit} exceeds {lim:.digits$} {unit} (by {:.digits$})", l.words, -margin),
             Bound::Min => format!("{} {v:.digits$} {unit} is under {lim:.digits$} {unit} (by {:.digits$})", l.words, -margin),
         }),
-        Traversability::Uncertain => Some(match l.partial.filter(|_| bound_may_pass(l, margin)) {
+        Traversability::Uncertain => Some(match open {
             Some(why) => format!("{} at least {v:.digits$} {unit} against the limit {lim:.digits$} {unit}: {why}", l.words),
             None => format!(
                 "{} {v:.digits$} +/- {se:.digits$} {unit} is within {sigmas} standard errors of the limit {lim:.digits$} {unit} (probability {probability:.2} of being within it)",

@@ -810,6 +810,20 @@ mod tests {
         grid
     }
 
+    /// An observation of bare points: their plane, no lines, nothing surveyed.
+    fn of_points(points: Vec<Point3<f64>>) -> EdgeObservation {
+        let plane = crate::detect::Plane::fit(&points).unwrap();
+        EdgeObservation {
+            points_in_camera: points,
+            lines: Vec::new(),
+            plane,
+            pitch_rad: 0.0,
+            bbox_px: [0.0; 4],
+            head_in_camera: None,
+            foot_in_camera: None,
+        }
+    }
+
     #[test]
     fn an_observation_shifted_along_the_ascent_is_moved_back_onto_the_lattice() {
         let yaw = 0.4f64;
@@ -918,16 +932,7 @@ mod tests {
             points.extend((0..20).map(|_| {
                 Point3::new(rng.random_range(-1.0..3.0), rng.random_range(-2.0..2.0), rng.random_range(0.1..1.5))
             }));
-            let plane = crate::detect::Plane::fit(&points).unwrap();
-            EdgeObservation {
-                points_in_camera: points,
-                lines: Vec::new(),
-                plane,
-                pitch_rad: 0.0,
-                bbox_px: [0.0; 4],
-                head_in_camera: None,
-                foot_in_camera: None,
-            }
+            of_points(points)
         };
         let run = |prune_after_observations: usize| {
             let config = ModelConfig { prune_after_observations, ..ModelConfig::default() };
@@ -955,16 +960,7 @@ mod tests {
         let camera = Isometry3::identity();
         let as_observation = |grid: &VoxelGrid| {
             let points: Vec<Point3<f64>> = grid.centroids().into_iter().map(|(_, p)| p).collect();
-            let plane = crate::detect::Plane::fit(&points).unwrap();
-            EdgeObservation {
-                points_in_camera: points,
-                lines: Vec::new(),
-                plane,
-                pitch_rad: 0.0,
-                bbox_px: [0.0; 4],
-                head_in_camera: None,
-                foot_in_camera: None,
-            }
+            of_points(points)
         };
         let a = as_observation(&flight([0.0, 0.0], 0.0, 0.0, (0.18, 0.28, 1.0, 6), 1));
         let b = as_observation(&flight([10.0, 5.0], 1.5, 0.0, (0.2, 0.25, 0.9, 5), 2));
