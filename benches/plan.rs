@@ -33,7 +33,7 @@ fn portal(id: usize, floor: usize, rng: &mut Pcg64Mcg) -> Portal {
     Portal {
         stairway: id,
         name: None,
-        bottom_floor: floor,
+        bottom_floor: Some(floor),
         top_floor: Some(floor + 1),
         bottom_m: [x, y, 3.0 * floor as f64],
         top_m: [x + 4.5, y, 3.0 * (floor + 1) as f64],

@@ -43,9 +43,11 @@ fn main() -> anyhow::Result<()> {
         match portals.iter().find(|p| p.stairway == m.id) {
             Some(p) => {
                 let v = judge(&spot, p, &VerdictConfig::default());
-                let to = p.top_floor.map_or_else(|| "an unexplored floor".to_owned(), |t| format!("floor {t}"));
+                let floor =
+                    |f: Option<usize>| f.map_or_else(|| "an unexplored floor".to_owned(), |t| format!("floor {t}"));
+                let (from, to) = (floor(p.bottom_floor), floor(p.top_floor));
                 let why = if v.ok { "may climb it".to_owned() } else { format!("may not: {}", v.reasons.join("; ")) };
-                println!("  portal from floor {} to {to}; {}: {why}", p.bottom_floor, spot.name);
+                println!("  portal from {from} to {to}; {}: {why}", spot.name);
             }
             None => println!("  rests on no mapped floor yet"),
         }

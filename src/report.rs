@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use stairway_costmap::Verdict;
-use stairway_plugin::{BoxSize, Portal, Seen, StairwayModel};
+use stairway_plugin::{BoxSize, Portal, Seen, SeenFrom, StairwayModel};
 
 use crate::pipeline::Findings;
 
@@ -57,7 +57,8 @@ impl Findings<'_> {
             },
             converged: m.converged,
             seen: m.seen,
-            bottom_floor: p.map(|p| p.bottom_floor),
+            seen_from: m.seen_from,
+            bottom_floor: p.and_then(|p| p.bottom_floor),
             top_floor: p.and_then(|p| p.top_floor),
             traversable,
         }
@@ -99,6 +100,9 @@ pub struct StairwayReport {
     /// `size_m.width` is a lower bound. Absent reads as seen whole.
     #[serde(default = "Seen::whole")]
     pub seen: Seen,
+    /// Where the flight was seen from: `below`, `above` or `both`. Absent reads as `below`.
+    #[serde(default)]
+    pub seen_from: SeenFrom,
     /// The floor at its foot, when mapped.
     #[serde(default)]
     pub bottom_floor: Option<usize>,
@@ -154,7 +158,7 @@ impl StairwayReport {
     }
 
     /// This stairway as a portal from floor `bottom` to `top`.
-    pub fn portal(&self, bottom: usize, top: Option<usize>) -> Portal {
+    pub fn portal(&self, bottom: Option<usize>, top: Option<usize>) -> Portal {
         Portal {
             stairway: self.id,
             name: None,
@@ -254,7 +258,7 @@ mod tests {
         assert_eq!(s.problem(), None);
         assert!(s.std_error.pitch_deg.is_nan(), "null is an unknown error, not 0");
         assert!(s.traversable.is_empty() && s.bottom_floor.is_none(), "absent keys take their defaults");
-        let p = s.portal(0, Some(1));
+        let p = s.portal(Some(0), Some(1));
         assert_eq!((p.width_m, p.step_count, p.top_floor), (1.175, 10, Some(1)));
     }
 

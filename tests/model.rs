@@ -152,3 +152,50 @@ fn one_real_observation_gives_a_plausible_step_height() {
     );
     assert!((0.06..=0.14).contains(&model.step_height_m), "h {}", model.step_height_m);
 }
+
+#[test]
+fn flights_seen_from_their_heads_are_modeled_going_up_and_anchored_at_the_head() {
+    use stairway::eval::families::{descending_jobs, DescendingSet};
+    use stairway_plugin::SeenFrom;
+    let walled = descending_jobs(DescendingSet::Walled, Path::new("maps/paper-trials")).unwrap();
+    let open = descending_jobs(DescendingSet::Open, Path::new("maps/paper-trials")).unwrap();
+    // A random walled flight and a flight with one side open, each seen only from the floor above it.
+    for (name, b, config) in [walled[6].clone(), open[0].clone()] {
+        let sim = stairway_sim::Simulation::new(&b, config).unwrap();
+        let truth = sim.truth()[0].clone();
+        assert!(sim.floor_z() > truth.bottom_m[2] + 0.2, "{name}: the robot drives on the floor above");
+        let result = eval::run_sequence(
+            &sim,
+            &stairway_plugin::DetectorConfig::default(),
+            &ModelConfig::default(),
+            eval::MAX_OBSERVATIONS,
+            true,
+        )
+        .unwrap();
+        assert_eq!(result.models.len(), 1, "{name}: one flight, one model");
+        let m = &result.models[0];
+        println!("{name}: {m:?}");
+        assert_eq!(m.seen_from, SeenFrom::Above, "{name}");
+        assert!((m.step_height_m - truth.step_height_m).abs() < 0.01, "{name}: h {}", m.step_height_m);
+        assert!((m.step_depth_m - truth.step_depth_m).abs() < 0.01, "{name}: d {}", m.step_depth_m);
+        assert!((m.pitch_deg - truth.pitch_deg).abs() < 1.0, "{name}: pitch {}", m.pitch_deg);
+        // The direction of ascent is the physical one, towards the robot above.
+        let yaw_gap = (m.yaw_rad - truth.yaw_rad).sin().abs().asin().to_degrees();
+        assert!(
+            yaw_gap < 5.0 && (m.yaw_rad - truth.yaw_rad).cos() > 0.0,
+            "{name}: yaw {} vs {}",
+            m.yaw_rad,
+            truth.yaw_rad
+        );
+        // The head stands on the robot's floor; the count is whole only where the foot was seen.
+        assert!(m.seen.head && (m.top_m[2] - truth.top_m[2]).abs() < 0.03, "{name}: head at {:?}", m.top_m);
+        if m.seen.foot {
+            assert_eq!(m.step_count, truth.step_count, "{name}");
+        } else {
+            assert!(m.step_count <= truth.step_count, "{name}: without the foot a lower bound");
+        }
+        if m.seen.sides == 2 {
+            assert!((m.width_m() - truth.width_m).abs() <= 0.06, "{name}: width {} of {}", m.width_m(), truth.width_m);
+        }
+    }
+}

@@ -29,7 +29,7 @@ fn the_office_run_finds_both_floors_both_stairways_and_plans_over_them() {
             .iter()
             .find(|p| (p.bottom_m[0] - t.bottom_m[0]).hypot(p.bottom_m[1] - t.bottom_m[1]) < 0.6)
             .unwrap_or_else(|| panic!("{}: no portal at its foot", t.name));
-        assert_eq!((p.bottom_floor, p.top_floor), (0, Some(1)), "{}", t.name);
+        assert_eq!((p.bottom_floor, p.top_floor), (Some(0), Some(1)), "{}", t.name);
         assert!((p.step_height_m - t.step_height_m).abs() < 0.005, "{}: h {}", t.name, p.step_height_m);
         assert!((p.step_depth_m - t.step_depth_m).abs() < 0.01, "{}: d {}", t.name, p.step_depth_m);
         assert!((p.pitch_deg - t.pitch_deg).abs() < 1.0, "{}: P {}", t.name, p.pitch_deg);
@@ -85,8 +85,8 @@ fn the_lab_splits_into_its_floors_and_anchors_each_flight_between_the_right_two(
             .find(|p| (p.bottom_m[0] - s.foot_m[0]).hypot(p.bottom_m[1] - s.foot_m[1]) < 0.6)
             .unwrap_or_else(|| panic!("{name}: no portal at its foot; portals {:?}", result.portals))
     };
-    assert_eq!((by_name("entrance").bottom_floor, by_name("entrance").top_floor), (0, Some(1)));
-    assert_eq!((by_name("lobby").bottom_floor, by_name("lobby").top_floor), (1, Some(2)));
+    assert_eq!((by_name("entrance").bottom_floor, by_name("entrance").top_floor), (Some(0), Some(1)));
+    assert_eq!((by_name("lobby").bottom_floor, by_name("lobby").top_floor), (Some(1), Some(2)));
     // Nothing was seen beyond the blocked flight's door: its head is a frontier, not a floor.
-    assert_eq!((by_name("blocked").bottom_floor, by_name("blocked").top_floor), (2, None));
+    assert_eq!((by_name("blocked").bottom_floor, by_name("blocked").top_floor), (Some(2), None));
 }

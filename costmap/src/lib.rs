@@ -14,7 +14,7 @@
 //!
 //! let robot = RobotProfile { name: "turtlebot".into(), max_step_height_m: 0.01, ..RobotProfile::default() };
 //! let portal = Portal {
-//!     stairway: 0, name: None, bottom_floor: 0, top_floor: Some(1),
+//!     stairway: 0, name: None, bottom_floor: Some(0), top_floor: Some(1),
 //!     bottom_m: [0.0, 0.0, 0.0], top_m: [2.0, 0.0, 1.57],
 //!     step_height_m: 0.196, step_depth_m: 0.254, width_m: 0.965, pitch_deg: 37.6, step_count: 8,
 //!     std_error: StdErrors { step_height_m: 0.001, step_depth_m: 0.002, width_m: 0.02, pitch_deg: 0.3 },
@@ -37,4 +37,7 @@ pub use floors::{FloorGraph, FloorLink};
 pub use frontier::{frontiers, Frontier, FrontierGoal, FrontierTarget};
 pub use graph::{FloorPlanner, Plan, PlanError, PortalSlot, PortalUse, Waypoint};
 pub use robot::{ProfileError, RobotProfile};
-pub use verdict::{judge, portal_cost, Check, Traversability, UncertainPolicy, Verdict, VerdictConfig};
+pub use verdict::{
+    judge, judge_descent, judge_going, portal_cost, Check, Direction, Traversability, UncertainPolicy, Verdict,
+    VerdictConfig,
+};

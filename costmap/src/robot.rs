@@ -22,8 +22,12 @@ pub struct RobotProfile {
     pub min_step_depth_m: f64,
     /// Most steps in one flight; `0` for no limit. Default `0`.
     pub max_steps: u32,
-    /// Whether it may also go down the stairways it may climb. Default `true`.
+    /// Whether it may go down stairways at all. Default `true`.
     pub may_descend: bool,
+    /// Steepest stairway pitch it can descend \[deg\]. Default: `max_pitch_deg`.
+    pub max_descent_pitch_deg: Option<f64>,
+    /// Tallest step it can descend \[m\]. Default: `max_step_height_m`.
+    pub max_descent_step_height_m: Option<f64>,
     /// Body length along its heading \[m\]. Default `0.5`.
     pub length_m: f64,
     /// Body width \[m\]. Default `0.5`.
@@ -58,6 +62,8 @@ impl Default for RobotProfile {
             min_step_depth_m: 0.0,
             max_steps: 0,
             may_descend: true,
+            max_descent_pitch_deg: None,
+            max_descent_step_height_m: None,
             length_m: 0.5,
             width_m: 0.5,
             inflation_radius_m: 0.55,
@@ -151,8 +157,10 @@ impl RobotProfile {
         let body = |key, v: f64| range(key, v, v > 0.0 && v <= 100.0, "a body size over 0 and up to 100 m");
         body("length_m", self.length_m)?;
         body("width_m", self.width_m)?;
-        let p = self.max_pitch_deg;
-        range("max_pitch_deg", p, (0.0..=90.0).contains(&p), "an angle from 0 to 90 deg")?;
+        let angle = |key, p: f64| range(key, p, (0.0..=90.0).contains(&p), "an angle from 0 to 90 deg");
+        angle("max_pitch_deg", self.max_pitch_deg)?;
+        angle("max_descent_pitch_deg", self.descent_pitch_deg())?;
+        len("max_descent_step_height_m", self.descent_step_height_m())?;
         let m = self.safety_margin;
         range("safety_margin", m, (0.0..1.0).contains(&m), "a fraction from 0 up to (not including) 1")?;
         let w = |key, v: f64| range(key, v, (0.0..=1e6).contains(&v), "a weight from 0 to 1e6");
@@ -162,6 +170,16 @@ impl RobotProfile {
         w("inflation_weight", self.inflation_weight)?;
         let f = self.stair_cost_factor;
         range("stair_cost_factor", f, (1.0..=1e6).contains(&f), "a factor from 1 to 1e6")
+    }
+
+    /// Steepest pitch it descends \[deg\]: `max_descent_pitch_deg`, else `max_pitch_deg`.
+    pub fn descent_pitch_deg(&self) -> f64 {
+        self.max_descent_pitch_deg.unwrap_or(self.max_pitch_deg)
+    }
+
+    /// Tallest step it descends \[m\]: `max_descent_step_height_m`, else `max_step_height_m`.
+    pub fn descent_step_height_m(&self) -> f64 {
+        self.max_descent_step_height_m.unwrap_or(self.max_step_height_m)
     }
 
     /// Radius of the largest circle inside the footprint \[m\].

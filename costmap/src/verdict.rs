@@ -109,26 +109,46 @@ struct Limit {
     partial: Option<&'static str>,
 }
 
-fn limits(robot: &RobotProfile, portal: &Portal) -> Vec<Limit> {
+/// Which way a flight is taken.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    /// Climbed, foot to head.
+    Up,
+    /// Descended, head to foot.
+    Down,
+}
+
+fn limits(robot: &RobotProfile, portal: &Portal, direction: Direction) -> Vec<Limit> {
     let keep = 1.0 - robot.safety_margin;
     let se = portal.std_error;
+    let ((step_key, step_words, step), (pitch_key, pitch_words, pitch)) = match direction {
+        Direction::Up => (
+            ("max_step_height_m", "step height", robot.max_step_height_m),
+            ("max_pitch_deg", "pitch", robot.max_pitch_deg),
+        ),
+        Direction::Down => (
+            ("max_descent_step_height_m", "step height going down", robot.descent_step_height_m()),
+            ("max_descent_pitch_deg", "pitch going down", robot.descent_pitch_deg()),
+        ),
+    };
     let mut out = vec![
         Limit {
-            key: "max_step_height_m",
-            words: "step height",
+            key: step_key,
+            words: step_words,
             unit: "m",
             bound: Bound::Max,
-            limit: robot.max_step_height_m * keep,
+            limit: step * keep,
             value: portal.step_height_m,
             std_error: se.step_height_m,
             partial: None,
         },
         Limit {
-            key: "max_pitch_deg",
-            words: "pitch",
+            key: pitch_key,
+            words: pitch_words,
             unit: "deg",
             bound: Bound::Max,
-            limit: robot.max_pitch_deg * keep,
+            limit: pitch * keep,
             value: portal.pitch_deg,
             std_error: se.pitch_deg,
             partial: None,
@@ -234,11 +254,31 @@ fn bound_may_pass(l: &Limit, margin: f64) -> bool {
     }
 }
 
-/// The verdict on `portal` for `robot`.
+/// The verdict on climbing `portal` for `robot`.
 pub fn judge(robot: &RobotProfile, portal: &Portal, config: &VerdictConfig) -> Verdict {
+    judge_going(Direction::Up, robot, portal, config)
+}
+
+/// The verdict on going down `portal` for `robot`: its descent limits
+/// (`max_descent_*`, the ascent's by default), and never for a robot
+/// that may not descend.
+pub fn judge_descent(robot: &RobotProfile, portal: &Portal, config: &VerdictConfig) -> Verdict {
+    let mut verdict = judge_going(Direction::Down, robot, portal, config);
+    if !robot.may_descend {
+        verdict.reasons.insert(0, "this robot may not descend stairways (may_descend = false)".to_owned());
+        verdict.ok = false;
+        verdict.outcome = Traversability::NotTraversable;
+        verdict.probability = 0.0;
+        verdict.cost = None;
+    }
+    verdict
+}
+
+/// The verdict on taking `portal` `direction` for `robot`.
+pub fn judge_going(direction: Direction, robot: &RobotProfile, portal: &Portal, config: &VerdictConfig) -> Verdict {
     let mut checks = Vec::new();
     let mut reasons = Vec::new();
-    for l in limits(robot, portal) {
+    for l in limits(robot, portal, direction) {
         let (c, reason) = check(&l, config.uncertain_sigmas);
         checks.push(c);
         reasons.extend(reason);
@@ -257,7 +297,7 @@ pub fn judge(robot: &RobotProfile, portal: &Portal, config: &VerdictConfig) -> V
         (Traversability::Uncertain, UncertainPolicy::Accept) => true,
         (Traversability::Uncertain, UncertainPolicy::AcceptAbove(p)) => probability >= p,
     };
-    let cost = ok.then(|| portal_cost(robot, portal, &checks));
+    let cost = ok.then(|| portal_cost(robot, portal, &checks, direction));
     Verdict { ok, reasons, outcome, probability, checks, cost }
 }
 
@@ -270,7 +310,7 @@ pub fn judge(robot: &RobotProfile, portal: &Portal, config: &VerdictConfig) -> V
 /// parameter to its limit: `value / limit` for maximums, `limit / value` for
 /// minimums. A cost is in metres of free floor, so the planner compares a
 /// detour with a climb; it is at least `L`, which keeps A* admissible.
-pub fn portal_cost(robot: &RobotProfile, portal: &Portal, checks: &[Check]) -> f64 {
+pub fn portal_cost(robot: &RobotProfile, portal: &Portal, checks: &[Check], direction: Direction) -> f64 {
     let closeness = |c: &Check| {
         let r = if c.key.starts_with("min_") { c.limit / c.value } else { c.value / c.limit };
         if r.is_finite() {
@@ -280,7 +320,8 @@ pub fn portal_cost(robot: &RobotProfile, portal: &Portal, checks: &[Check]) -> f
         }
     };
     let c = checks.iter().map(closeness).fold(0.0, f64::max);
-    let pitch = if robot.max_pitch_deg > 0.0 { (portal.pitch_deg / robot.max_pitch_deg).clamp(0.0, 1.0) } else { 1.0 };
+    let limit = if direction == Direction::Down { robot.descent_pitch_deg() } else { robot.max_pitch_deg };
+    let pitch = if limit > 0.0 { (portal.pitch_deg / limit).clamp(0.0, 1.0) } else { 1.0 };
     portal.length_m() * (robot.stair_cost_factor + robot.pitch_weight * pitch + robot.limit_weight * c * c)
 }
 
@@ -296,7 +337,7 @@ mod tests {
         Portal {
             stairway: 0,
             name: Some("test".into()),
-            bottom_floor: 0,
+            bottom_floor: Some(0),
             top_floor: Some(1),
             bottom_m: [0.0, 0.0, 0.0],
             top_m: [d * f64::from(steps - 1), 0.0, h * f64::from(steps)],
@@ -346,6 +387,29 @@ mod tests {
             min_step_depth_m: 0.2,
             ..RobotProfile::default()
         }
+    }
+
+    #[test]
+    fn going_down_is_judged_on_the_descent_limits_with_its_own_reasons() {
+        let flight = portal(0.175, 0.28, 1.2, 0.0);
+        let config = VerdictConfig::default();
+        // The descent limits default to the ascent's.
+        let both = robot(0.20, 35.0);
+        assert!(judge(&both, &flight, &config).ok && judge_descent(&both, &flight, &config).ok);
+        // Climbs 35 deg, descends only 30: up yes, down no, in the descent's words.
+        let careful = RobotProfile { max_descent_pitch_deg: Some(30.0), ..robot(0.20, 35.0) };
+        assert!(judge(&careful, &flight, &config).ok);
+        let down = judge_descent(&careful, &flight, &config);
+        assert!(!down.ok && down.reasons.iter().any(|r| r.starts_with("pitch going down")), "{:?}", down.reasons);
+        assert!(down.checks.iter().any(|c| c.key == "max_descent_pitch_deg"));
+        let low_steps = RobotProfile { max_descent_step_height_m: Some(0.15), ..robot(0.20, 35.0) };
+        let down = judge_descent(&low_steps, &flight, &config);
+        assert!(!down.ok && down.reasons.iter().any(|r| r.starts_with("step height going down")), "{:?}", down.reasons);
+        // A robot that may not descend is refused going down, and says why.
+        let no = RobotProfile { may_descend: false, ..robot(0.20, 35.0) };
+        let down = judge_descent(&no, &flight, &config);
+        assert!(!down.ok && down.cost.is_none() && down.reasons[0].contains("may_descend = false"));
+        assert!(judge(&no, &flight, &config).ok, "climbing is judged on its own");
     }
 
     #[test]

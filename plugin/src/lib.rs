@@ -39,6 +39,8 @@ pub use map::{
     CellIndex, ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
 };
 pub use mapper::{detect_frame, FrameOutcome, MapperConfig, MapperError, MapperSnapshot, StairwayMapper};
-pub use model::{BoxSize, ModelConfig, Parameters, Seen, StairwayModel, StairwayTracker, StdErrors, TrackerState};
+pub use model::{
+    BoxSize, ModelConfig, Parameters, Seen, SeenFrom, StairwayModel, StairwayTracker, StdErrors, TrackerState,
+};
 pub use octomap_sys::{self as octomap, OccupancyTree};
 pub use simd::SimdPath;

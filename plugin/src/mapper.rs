@@ -397,8 +397,9 @@ impl StairwayMapper {
     }
 
     /// Each stairway as a portal: its foot on the floor nearest its bottom,
-    /// its head on the floor nearest its top, or on an unexplored floor
-    /// when no mapped floor lies within `floor_merge_m` of it. A flight
+    /// its head on the floor nearest its top, either on an unexplored floor
+    /// when no mapped floor lies within `floor_merge_m` of it (a flight
+    /// seen from its head has its foot there until the floor below is mapped). A flight
     /// seen only part of the way up (the camera at its foot rarely sees
     /// the top steps past the ceiling) is carried on at its pitch to the
     /// next floor above, when that floor is mapped where the flight would
@@ -417,9 +418,13 @@ impl StairwayMapper {
         self.stairways()
             .into_iter()
             .filter_map(|m| {
-                let bottom = nearest(m.bottom_m[2])?;
-                let top = nearest(m.top_m[2]).filter(|&t| t > bottom).map(|t| (t, m.top_m));
-                let top = top.or_else(|| self.carried_on(m, &floors, bottom));
+                let bottom = nearest(m.bottom_m[2]);
+                let top = nearest(m.top_m[2]).filter(|&t| bottom.is_none_or(|b| t > b)).map(|t| (t, m.top_m));
+                let top = top.or_else(|| bottom.and_then(|b| self.carried_on(m, &floors, b)));
+                // A flight with neither end on a mapped floor is anchored nowhere yet.
+                if bottom.is_none() && top.is_none() {
+                    return None;
+                }
                 let mut portal = Portal::from_model(m, bottom, top.map(|t| t.0));
                 if let Some((_, head)) = top {
                     portal.top_m = head;
@@ -476,7 +481,7 @@ impl StairwayMapper {
             .enumerate()
             .filter_map(|(i, &z)| {
                 let mut grid = band(self.octree.tree(), z + 0.1, z + 1.0, z)?;
-                for p in portals.iter().filter(|p| p.bottom_floor == i || p.top_floor == Some(i)) {
+                for p in portals.iter().filter(|p| p.bottom_floor == Some(i) || p.top_floor == Some(i)) {
                     mark_flight(&mut grid, p);
                 }
                 Some(grid)

@@ -44,6 +44,28 @@ impl FreeSpace {
         grid
     }
 
+    /// Blocks every cell with no floor under it (a stairwell, the space
+    /// beyond a slab's edge), as the robot's own cliff sensing would: the
+    /// floor at `floor_z` is a [`SolidKind::Floor`] or a flight's top
+    /// whose top face lies there. Not inflated, so that a robot may drive to
+    /// the edge and look down.
+    pub fn block_where_no_floor(&mut self, solids: &[Solid], floor_z: f64) {
+        let top = |s: &Solid| s.corners().iter().map(|c| c.z).fold(f64::NEG_INFINITY, f64::max);
+        let under: Vec<&Solid> = solids
+            .iter()
+            .filter(|s| matches!(s.kind, SolidKind::Floor | SolidKind::Stair(_)) && (top(s) - floor_z).abs() < 0.05)
+            .collect();
+        for row in 0..self.rows {
+            for col in 0..self.cols {
+                let [x, y] = self.center(Cell { col, row });
+                let p = Point3::new(x, y, floor_z - 0.01);
+                if !under.iter().any(|s| s.contains(&p)) {
+                    self.blocked[row * self.cols + col] = true;
+                }
+            }
+        }
+    }
+
     fn mark(&mut self, solid: &Solid, band: (f64, f64)) {
         let corners = solid.corners();
         let (z_lo, z_hi) =

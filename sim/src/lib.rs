@@ -185,14 +185,19 @@ impl Simulation {
         let solids = building::building_solids(building);
         let floor = pick_floor(building, &config)?;
         let floor_z = building.floors[floor].elevation_m;
-        let free = FreeSpace::new(
-            &solids.iter().filter(|s| s.floor == floor || s.floor + 1 == floor).cloned().collect::<Vec<_>>(),
+        let near: Vec<Solid> = solids.iter().filter(|s| s.floor == floor || s.floor + 1 == floor).cloned().collect();
+        let mut free = FreeSpace::new(
+            &near,
             floor_z,
             grown(building::plan_extent_of(building), config.trajectory.far_m + 1.0),
             config.trajectory.robot_radius_m,
             1.0,
         );
-        let targets = sweep_targets(building, floor);
+        // The lowest floor stands on the unbounded ground; those above end where their slabs do.
+        if floor > 0 {
+            free.block_where_no_floor(&near, floor_z);
+        }
+        let targets = sweep_targets(building, floor, &config.trajectory);
         let route = config
             .route
             .clone()
@@ -327,8 +332,10 @@ fn pick_floor(building: &Building, config: &SimConfig) -> Result<usize, SimError
     Ok(first.and_then(|name| index(name)).unwrap_or(0))
 }
 
-/// The stairways and views on `floor`, as sweep targets.
-fn sweep_targets(building: &Building, floor: usize) -> Vec<SweepTarget> {
+/// The stairways and views on `floor`, as sweep targets: each flight that
+/// rises from it from its foot, each flight that arrives on it from its
+/// head (looking down the flight), and each view.
+fn sweep_targets(building: &Building, floor: usize, config: &TrajectoryConfig) -> Vec<SweepTarget> {
     let name = &building.floors[floor].name;
     let mut out = Vec::new();
     for s in building.stairs.iter().filter(|s| &s.floor == name) {
@@ -339,10 +346,29 @@ fn sweep_targets(building: &Building, floor: usize) -> Vec<SweepTarget> {
             anchor: s.foot_m,
             look_at: [s.foot_m[0] + yaw.cos() * ahead, s.foot_m[1] + yaw.sin() * ahead],
             from_rad: yaw + std::f64::consts::PI,
+            near_m: config.near_m,
+        });
+    }
+    for s in building.stairs.iter().filter(|s| &s.to_floor == name) {
+        let Some(below) = building.floors.iter().find(|f| f.name == s.floor) else { continue };
+        let truth = StairTruth::of(s, below.elevation_m);
+        let (head, yaw) = ([truth.top_m[0], truth.top_m[1]], truth.yaw_rad);
+        // The camera turns towards a point a metre down the flight.
+        let down = truth.size_m.depth.min(1.0);
+        out.push(SweepTarget {
+            anchor: head,
+            look_at: [head[0] - yaw.cos() * down, head[1] - yaw.sin() * down],
+            from_rad: yaw,
+            near_m: config.head_near_m,
         });
     }
     for v in building.views.iter().filter(|v| &v.floor == name) {
-        out.push(SweepTarget { anchor: v.target_m, look_at: v.target_m, from_rad: v.from_deg.to_radians() });
+        out.push(SweepTarget {
+            anchor: v.target_m,
+            look_at: v.target_m,
+            from_rad: v.from_deg.to_radians(),
+            near_m: config.near_m,
+        });
     }
     out
 }

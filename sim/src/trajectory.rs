@@ -100,6 +100,10 @@ pub struct TrajectoryConfig {
     pub sweep_headings_deg: Vec<f64>,
     /// Closest approach to the foot of a stairway \[m\]. Default `1.0`.
     pub near_m: f64,
+    /// Closest approach to the head of a stairway, from the floor above
+    /// \[m\]. Default `0.5`: a camera 0.5 m high must come within about
+    /// 0.8 m of the head of a 32 deg flight to see past its top nosing.
+    pub head_near_m: f64,
     /// Farthest start of an approach \[m\]. Default `5.0`.
     pub far_m: f64,
     /// Amplitude of the operator's side-to-side panning \[deg\]. Default `6`.
@@ -118,6 +122,7 @@ impl Default for TrajectoryConfig {
             frame_rate_hz: 30.0,
             sweep_headings_deg: vec![-45.0, -20.0, 0.0, 20.0, 45.0],
             near_m: 1.0,
+            head_near_m: 0.5,
             far_m: 5.0,
             sway_deg: 6.0,
             sway_period_s: 4.0,
@@ -136,6 +141,8 @@ pub struct SweepTarget {
     pub look_at: [f64; 2],
     /// Direction from the target towards the approaching robot \[rad\].
     pub from_rad: f64,
+    /// Closest approach \[m\].
+    pub near_m: f64,
 }
 
 /// A keyframe the robot passes: position, heading, and whether it keeps
@@ -199,8 +206,12 @@ fn orient(keys: &[Keyframe]) -> Vec<[f64; 4]> {
     out
 }
 
+/// The shortest approach driven \[m\]: a robot that is set down looks along
+/// at least this much of its way in.
+const MIN_APPROACH_M: f64 = 2.0;
+
 /// The start and end of one approach at `heading` off the target's axis, as
-/// far out as free space allows (at least 2 m of driving), or `None`.
+/// far out as free space allows (at least [`MIN_APPROACH_M`] of driving), or `None`.
 fn approach(
     target: &SweepTarget,
     heading: f64,
@@ -209,15 +220,15 @@ fn approach(
 ) -> Option<([f64; 2], [f64; 2])> {
     let dir = [(target.from_rad + heading).cos(), (target.from_rad + heading).sin()];
     let at = |d: f64| [target.anchor[0] + dir[0] * d, target.anchor[1] + dir[1] * d];
-    let mut near = config.near_m;
+    let mut near = target.near_m;
     while !free.is_free(at(near)) {
         near += 0.1;
-        if near > config.near_m + 1.0 {
+        if near > target.near_m + 1.0 {
             return None;
         }
     }
-    let mut far = config.far_m;
-    while far > near + 2.0 && !free.segment_free(at(near), at(far)) {
+    let mut far = config.far_m.max(near + MIN_APPROACH_M);
+    while far > near + MIN_APPROACH_M && !free.segment_free(at(near), at(far)) {
         far -= 0.1;
     }
     free.segment_free(at(near), at(far)).then(|| (at(far), at(near)))

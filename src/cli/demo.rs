@@ -51,6 +51,7 @@ pub fn run(out: &Path) -> Result<()> {
         result.mapper.floors().iter().map(|z| (z * 100.0).round() / 100.0).collect::<Vec<_>>()
     );
     print_table(&result, sims[0].truth());
+    print_from_above(&sims, &robots)?;
     print_verdicts(&result);
     plans(&result, &building, out)?;
     println!(
@@ -81,6 +82,64 @@ fn print_table(result: &RunResult, truth: &[StairTruth]) {
         );
     }
     println!("(estimate (truth, error)); {} stairways reported in all", result.mapper.stairways().len());
+    for t in truth {
+        if let Some(m) = matching(result, t) {
+            let from = match m.seen_from {
+                stairway_plugin::SeenFrom::Below => "below",
+                stairway_plugin::SeenFrom::Above => "above",
+                stairway_plugin::SeenFrom::Both => "below and above",
+            };
+            println!("{}: {} steps ({}), seen from {from}", t.name, m.step_count, t.step_count);
+        }
+    }
+}
+
+/// The way back down on its own: the main stairway as the last leg alone
+/// models it, seen only from its head, beside its truth, and who may go down it.
+fn print_from_above(sims: &[stairway_sim::Simulation], robots: &[RobotProfile]) -> Result<()> {
+    let Some(down) = sims.last() else { return Ok(()) };
+    let detector = stairway_plugin::DetectorConfig::default();
+    let result = stairway::eval::run_sequence(down, &detector, &Default::default(), usize::MAX, false)?;
+    let Some(truth) = down.truth().iter().find(|t| t.name == "main") else { return Ok(()) };
+    let Some(m) = result.models.iter().max_by_key(|m| m.observations) else {
+        println!(
+            "
+the way down: no model of the main stairway from its head"
+        );
+        return Ok(());
+    };
+    println!(
+        "
+the way down, the main stairway seen from its head only ({} observations, seen from {:?}):",
+        m.observations, m.seen_from
+    );
+    println!(
+        "  h {:.1} ({:.1}) cm, d {:.1} ({:.1}) cm, W {:.1} ({:.1}) cm, P {:.1} ({:.1}) deg; {} steps ({}, {})",
+        100.0 * m.step_height_m,
+        100.0 * truth.step_height_m,
+        100.0 * m.step_depth_m,
+        100.0 * truth.step_depth_m,
+        100.0 * m.width_m(),
+        100.0 * truth.width_m,
+        m.pitch_deg,
+        truth.pitch_deg,
+        m.step_count,
+        truth.step_count,
+        if m.seen.foot { "the foot seen" } else { "a lower bound: the foot was not seen" },
+    );
+    let portal = stairway_plugin::Portal::from_model(m, None, Some(1));
+    let config = VerdictConfig::default();
+    let down: Vec<String> = robots
+        .iter()
+        .map(|r| {
+            let v = stairway_costmap::judge_descent(r, &portal, &config);
+            let why =
+                if v.ok { "ok".to_owned() } else { format!("no ({})", v.reasons.first().cloned().unwrap_or_default()) };
+            format!("{} {why}", r.name)
+        })
+        .collect();
+    println!("  going down: {}", down.join("; "));
+    Ok(())
 }
 
 fn print_verdicts(result: &RunResult) {

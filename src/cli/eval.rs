@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use image::{Rgb, RgbImage};
 use serde_json::json;
-use stairway::eval::families::Family;
+use stairway::eval::families::{DescendingSet, Family};
 use stairway::eval::{self, Case};
 use stairway::input::tum::TumRecording;
 use stairway::output::sim_recording::TruthFile;
@@ -27,7 +27,8 @@ pub struct EvalArgs {
     #[arg(long, default_value = "maps/paper-trials")]
     pub trials: PathBuf,
     /// With `paper-trials`, only these sets (comma-separated): `trials`,
-    /// `random`, `walled`, `one_side_open`, `balustrade`, `oblique`, `tall`.
+    /// `random`, `walled`, `one_side_open`, `balustrade`, `oblique`, `tall`,
+    /// `descending`, `descending_open` (flights seen from their heads).
     /// Default: all.
     #[arg(long, value_delimiter = ',')]
     pub sets: Vec<String>,
@@ -67,7 +68,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
 
 /// The sets `--sets` names (all by default), in report order.
 fn paper_sets<'a>(args: &EvalArgs, models: &ModelConfig) -> Result<Vec<(&'a str, Vec<Case>)>> {
-    let all = ["trials", "random"].into_iter().chain(Family::ALL.map(Family::key));
+    let descending = [DescendingSet::Walled, DescendingSet::Open];
+    let all =
+        ["trials", "random"].into_iter().chain(Family::ALL.map(Family::key)).chain(descending.map(DescendingSet::key));
     if let Some(unknown) = args.sets.iter().find(|s| !all.clone().any(|k| k == s.as_str())) {
         anyhow::bail!("--sets: no set {unknown:?}; the sets are {}", all.collect::<Vec<_>>().join(", "));
     }
@@ -81,6 +84,9 @@ fn paper_sets<'a>(args: &EvalArgs, models: &ModelConfig) -> Result<Vec<(&'a str,
     }
     for family in Family::ALL.into_iter().filter(|f| wanted(f.key())) {
         sets.push((family.key(), eval::family_set(family, models)?));
+    }
+    for set in descending.into_iter().filter(|s| wanted(s.key())) {
+        sets.push((set.key(), eval::descending_set(set, &args.trials, models)?));
     }
     Ok(sets)
 }
@@ -99,9 +105,8 @@ fn recording(dir: &Path, models: &ModelConfig) -> Result<Vec<Case>> {
     let truth: TruthFile =
         serde_json::from_str(&text).with_context(|| format!("{}: not a truth file", path.display()))?;
     let odometry = !rec.odometry.is_empty();
-    // The robot drives on the floor of the lowest flight's foot.
-    let floor_z = truth.stairways.iter().map(|s| s.bottom_m[2]).fold(f64::INFINITY, f64::min);
-    let floor_z = if floor_z.is_finite() { floor_z } else { 0.0 };
+    let first = rec.frames.first().and_then(|f| rec.pose_at(f.stamp_s, odometry));
+    let floor_z = floor_under(&truth, first.map(|p| p.translation.z));
     // Each frame's pose interpolated at its stamp; a frame outside the
     // poses' span has none and is left out.
     let frames = rec
@@ -112,6 +117,16 @@ fn recording(dir: &Path, models: &ModelConfig) -> Result<Vec<Case>> {
     let result =
         eval::run_frames(frames, &rec.intrinsics.camera, floor_z, &DetectorConfig::default(), models, usize::MAX)?;
     Ok(truth.stairways.iter().map(|t| eval::evaluate(&t.name, &result, t)).collect())
+}
+
+/// The floor the robot drives on: the highest of the flights' feet and
+/// heads lying at least 0.2 m under the camera at `camera_z` (cameras ride
+/// 0.3-1.0 m above their floor), else the lowest foot; 0 with no flight.
+fn floor_under(truth: &TruthFile, camera_z: Option<f64>) -> f64 {
+    let ends = || truth.stairways.iter().flat_map(|s| [s.bottom_m[2], s.top_m[2]]);
+    let lowest = truth.stairways.iter().map(|s| s.bottom_m[2]).fold(f64::INFINITY, f64::min);
+    let under = camera_z.and_then(|z| ends().filter(|e| *e <= z - 0.2).max_by(f64::total_cmp));
+    under.or(lowest.is_finite().then_some(lowest)).unwrap_or(0.0)
 }
 
 fn truth_of(path: &Path) -> Result<TruthFile> {
@@ -126,8 +141,7 @@ fn bag_recording(input: &Path, models: &ModelConfig) -> Result<Vec<Case>> {
     let mut frames = bag.by_ref().filter_map(|f| f.ok()).filter(|f| f.pose.is_some()).peekable();
     let camera =
         frames.peek().map(|f| f.camera).with_context(|| format!("{}: no frame with a pose", input.display()))?;
-    let floor_z = truth.stairways.iter().map(|s| s.bottom_m[2]).fold(f64::INFINITY, f64::min);
-    let floor_z = if floor_z.is_finite() { floor_z } else { 0.0 };
+    let floor_z = floor_under(&truth, frames.peek().and_then(|f| f.pose).map(|p| p.translation.z));
     let frames = frames
         .filter(|f| f.camera == camera)
         .map(|f| Ok((f.depth, f.pose.unwrap_or_else(nalgebra::Isometry3::identity))));

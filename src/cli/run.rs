@@ -209,16 +209,16 @@ pub fn print_summary(r: &RunResult) {
     }
     for (i, p) in r.portals.iter().enumerate() {
         let ok: Vec<&str> = r.verdicts.iter().filter(|(_, v)| v[i].ok).map(|(robot, _)| robot.name.as_str()).collect();
-        let to = p.top_floor.map_or("an unexplored floor".to_owned(), |f| format!("floor {f}"));
+        let floor = |f: Option<usize>| f.map_or("an unexplored floor".to_owned(), |f| format!("floor {f}"));
+        let (from, to) = (floor(p.bottom_floor), floor(p.top_floor));
         println!(
-            "stairway {}: h {:.3} m, d {:.3} m, W {:.2} m, P {:.1} deg, {} steps, floor {} -> {to}; usable by: {}",
+            "stairway {}: h {:.3} m, d {:.3} m, W {:.2} m, P {:.1} deg, {} steps, {from} -> {to}; usable by: {}",
             p.stairway,
             p.step_height_m,
             p.step_depth_m,
             p.width_m,
             p.pitch_deg,
             p.step_count,
-            p.bottom_floor,
             if ok.is_empty() { "none".to_owned() } else { ok.join(", ") }
         );
     }

@@ -110,21 +110,57 @@ fn scene_text(
     sides: SideKind,
     landing: Option<(u32, f64)>,
 ) -> String {
+    scene_with_upper(name, (rise, run, width, nosing, steps), sides, landing, Upper::Landing)
+}
+
+/// What the flight arrives on.
+#[derive(Clone, Copy, Debug)]
+enum Upper {
+    /// A landing as wide as the flight, 2.5 m deep.
+    Landing,
+    /// A storey over the whole hall, open over the flight and `well_before_m` before its foot.
+    Storey { well_before_m: f64 },
+}
+
+fn scene_with_upper(
+    name: &str,
+    (rise, run, width, nosing, steps): (f64, f64, f64, f64, u32),
+    sides: SideKind,
+    landing: Option<(u32, f64)>,
+    upper: Upper,
+) -> String {
     let extra = landing.map_or(0.0, |(_, depth)| depth - run);
     let last = f64::from(steps - 1) * run + extra;
     let top = f64::from(steps) * rise;
     let far = last + 2.5;
     let half = width / 2.0;
     let walls_both = sides.walls == Sides::Both;
-    let end_x = if walls_both { 0.0 } else { far + 1.5 };
+    let storey = matches!(upper, Upper::Storey { .. });
+    let end_x = if walls_both && !storey { 0.0 } else { far + 1.5 };
     let mut walls = vec![([-7.0, -4.0], [end_x, -4.0]), ([-7.0, 4.0], [end_x, 4.0]), ([-7.0, -4.0], [-7.0, 4.0])];
-    if walls_both {
+    if walls_both && !storey {
         let gap = half + 0.12;
         walls.push(([0.0, -4.0], [0.0, -gap]));
         walls.push(([0.0, gap], [0.0, 4.0]));
     } else {
         walls.push(([end_x, -4.0], [end_x, 4.0]));
     }
+    let (hall_height, slabs, top_landing) = match upper {
+        Upper::Landing => {
+            ((top + 2.2).max(3.0), format!("[[{last}, {}, {far}, {}]]", -(half + 0.12), half + 0.12), 2.5)
+        }
+        // The storey's slab is the hall's ceiling; the flight's side walls end at its head.
+        Upper::Storey { well_before_m } => {
+            let gap = half + 0.12;
+            let slabs = format!(
+                "[[{last}, -4.0, {end_x}, 4.0], [-7.0, -4.0, {last}, {ngap}], [-7.0, {gap}, {last}, 4.0], [-7.0, {ngap}, {before}, {gap}]]",
+                ngap = -gap,
+                before = -well_before_m,
+            );
+            // A floor is at least 1 m high; the hall's walls then stand where the storey's do.
+            (top.max(1.05), slabs, 0.05)
+        }
+    };
     let mut text = format!(
         r#"name = "{name}"
 description = "{name}: {steps} steps of {rise:.3} x {run:.3} m, {width:.2} m wide"
@@ -137,7 +173,7 @@ height_m = {hall_height}
 [[floors]]
 name = "landing"
 elevation_m = {top}
-slabs = [[{last}, {ny}, {far}, {y}]]
+slabs = {slabs}
 
 [[stairs]]
 name = "{name}"
@@ -153,11 +189,8 @@ nosing_m = {nosing}
 side_walls = {walls}
 railings = {railings}
 baluster_spacing_m = {spacing}
-top_landing_m = 2.5
+top_landing_m = {top_landing}
 "#,
-        hall_height = (top + 2.2).max(3.0),
-        ny = -(half + 0.12),
-        y = half + 0.12,
         walls = sides_text(sides.walls),
         railings = sides_text(sides.railings),
         spacing = sides.baluster_spacing_m,
@@ -165,11 +198,14 @@ top_landing_m = 2.5
     if let Some((after, depth)) = landing {
         text.push_str(&format!("mid_landing = {{ after_step = {after}, depth_m = {depth} }}\n"));
     }
-    for (from, to) in walls {
-        text.push_str(&format!(
-            "\n[[walls]]\nfloor = \"hall\"\nfrom_m = [{}, {}]\nto_m = [{}, {}]\n",
-            from[0], from[1], to[0], to[1]
-        ));
+    let floors: &[&str] = if storey { &["hall", "landing"] } else { &["hall"] };
+    for floor in floors {
+        for (from, to) in &walls {
+            text.push_str(&format!(
+                "\n[[walls]]\nfloor = \"{floor}\"\nfrom_m = [{}, {}]\nto_m = [{}, {}]\n",
+                from[0], from[1], to[0], to[1]
+            ));
+        }
     }
     text
 }
@@ -193,4 +229,101 @@ pub fn jobs(family: Family) -> anyhow::Result<Vec<(String, Building, SimConfig)>
             Ok((name, b, config))
         })
         .collect()
+}
+
+/// A descending view: flight `seed`'s geometry seen from its head, the
+/// robot on the storey above it, driving to within 0.3-1.0 m of the head
+/// with the camera pitched 25-45 deg down.
+fn head_view(config: &mut SimConfig, rng: &mut Pcg64Mcg) {
+    config.floor = Some("landing".into());
+    config.mount.tilt_deg = rng.random_range(25.0..45.0);
+    config.trajectory.head_near_m = rng.random_range(0.3..1.0);
+}
+
+/// The flights of the descending sets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DescendingSet {
+    /// The five paper trials' geometries and the random set's ranges, walled.
+    Walled,
+    /// The one-side-open and balustrade families' flights.
+    Open,
+}
+
+impl DescendingSet {
+    /// Its key in `stairway eval --json`.
+    pub fn key(self) -> &'static str {
+        match self {
+            DescendingSet::Walled => "descending",
+            DescendingSet::Open => "descending_open",
+        }
+    }
+}
+
+/// A flight seen from its head, as an evaluation job.
+fn head_job(
+    name: String,
+    geometry: (f64, f64, f64, f64, u32),
+    sides: SideKind,
+    mut config: SimConfig,
+    rng: &mut Pcg64Mcg,
+) -> anyhow::Result<(String, Building, SimConfig)> {
+    head_view(&mut config, rng);
+    let upper = Upper::Storey { well_before_m: rng.random_range(0.5..2.5) };
+    let text = scene_with_upper(&name, geometry, sides, None, upper);
+    let b = building::parse(&text, Path::new(&name))?;
+    Ok((name, b, config))
+}
+
+/// The seeded flights of a descending set. `trials` holds the paper's trials
+/// (their first flight's geometry is taken, in a storey of its own).
+pub fn descending_jobs(set: DescendingSet, trials: &Path) -> anyhow::Result<Vec<(String, Building, SimConfig)>> {
+    let mut jobs = Vec::new();
+    match set {
+        DescendingSet::Walled => {
+            for (k, name) in super::TRIALS.iter().enumerate() {
+                let b = building::load(&trials.join(format!("{name}.toml")))?;
+                let s = b.stairs.first().ok_or_else(|| anyhow::anyhow!("{name}: no stairway"))?;
+                let sides =
+                    SideKind { walls: s.side_walls, railings: s.railings, baluster_spacing_m: s.baluster_spacing_m };
+                let geometry = (s.rise_m, s.run_m, s.width_m, s.nosing_m, s.steps);
+                let mut rng = Pcg64Mcg::seed_from_u64(0xD0_5CE0 + k as u64);
+                jobs.push(head_job(format!("{name}-down"), geometry, sides, SimConfig::default(), &mut rng)?);
+            }
+            for seed in 1..=FLIGHTS_PER_FAMILY {
+                let mut rng = Pcg64Mcg::seed_from_u64(seed ^ 0xDE5C_E4D5);
+                let geometry = (
+                    rng.random_range(0.10..0.22),
+                    rng.random_range(0.22..0.35),
+                    rng.random_range(0.8..2.0),
+                    0.0,
+                    rng.random_range(3..=14),
+                );
+                let mut config = SimConfig { seed, ..SimConfig::default() };
+                config.mount.height_m = rng.random_range(0.3..0.6);
+                let sides = side_kind(Family::Walled, &mut rng);
+                jobs.push(head_job(format!("descending-{seed}"), geometry, sides, config, &mut rng)?);
+            }
+        }
+        DescendingSet::Open => {
+            for family in [Family::OneSideOpen, Family::Balustrade] {
+                for seed in 1..=FLIGHTS_PER_FAMILY / 2 {
+                    let mut rng = Pcg64Mcg::seed_from_u64(seed ^ 0x0BE4_D0A4 ^ (family as u64) << 32);
+                    let geometry = (
+                        rng.random_range(0.10..0.22),
+                        rng.random_range(0.22..0.35),
+                        rng.random_range(0.8..2.0),
+                        rng.random_range(0.0..0.03),
+                        rng.random_range(3..=14),
+                    );
+                    let sides = side_kind(family, &mut rng);
+                    let mut config = SimConfig { seed, ..SimConfig::default() };
+                    config.mount.height_m = rng.random_range(0.3..1.0);
+                    config.mount.body_sway_deg = rng.random_range(0.2..0.4);
+                    let name = format!("{}-down-{seed}", family.key());
+                    jobs.push(head_job(name, geometry, sides, config, &mut rng)?);
+                }
+            }
+        }
+    }
+    Ok(jobs)
 }

@@ -205,10 +205,13 @@ pub fn evaluate_building(name: &str, b: &Building, config: SimConfig, models: &M
     Ok(evaluate(name, &result, &truth))
 }
 
+/// The five trials of `maps/paper-trials/`, by file name.
+pub const TRIALS: [&str; 5] = ["building1-front", "building1-rear", "building3", "davis-hall-front", "davis-hall-rear"];
+
 /// The five trials of `maps/paper-trials/`.
 pub fn paper_trials(dir: &Path, models: &ModelConfig) -> anyhow::Result<Vec<Case>> {
     let mut jobs = Vec::new();
-    for name in ["building1-front", "building1-rear", "building3", "davis-hall-front", "davis-hall-rear"] {
+    for name in TRIALS {
         let path = dir.join(format!("{name}.toml"));
         jobs.push((name.to_string(), building::load(&path)?, SimConfig::default()));
     }
@@ -318,6 +321,11 @@ size_m = [7.3, 8.3, 0.2]
 /// The seeded flights of one scene family.
 pub fn family_set(family: families::Family, models: &ModelConfig) -> anyhow::Result<Vec<Case>> {
     evaluate_all(families::jobs(family)?, models)
+}
+
+/// A descending set: its flights seen from their heads.
+pub fn descending_set(set: families::DescendingSet, trials: &Path, models: &ModelConfig) -> anyhow::Result<Vec<Case>> {
+    evaluate_all(families::descending_jobs(set, trials)?, models)
 }
 
 /// The 20 seeded random flights.

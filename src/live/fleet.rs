@@ -22,7 +22,7 @@
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
-use stairway_plugin::{BoxSize, Seen};
+use stairway_plugin::{BoxSize, Seen, SeenFrom};
 
 use super::schema::{Contributor, FleetStairway, FleetState, StairwayReport};
 use crate::report::ReportStdErrors;
@@ -121,6 +121,22 @@ pub struct FleetMap {
     refused: BTreeMap<String, u64>,
 }
 
+/// Whether `b`'s centroid lies over `a`'s flight: between its foot and its
+/// head along the ascent, within half its width and a margin across, and
+/// within half a metre of its slope in height.
+fn over(a: &StairwayReport, b: &StairwayReport) -> bool {
+    const MARGIN_M: f64 = 0.3;
+    let (c, s) = (a.yaw_rad.cos(), a.yaw_rad.sin());
+    let run = (a.top_m[0] - a.bottom_m[0]) * c + (a.top_m[1] - a.bottom_m[1]) * s;
+    let (dx, dy) = (b.centroid_m[0] - a.bottom_m[0], b.centroid_m[1] - a.bottom_m[1]);
+    let (along, across) = (dx * c + dy * s, -dx * s + dy * c);
+    let z = a.bottom_m[2] + (a.top_m[2] - a.bottom_m[2]) * (along / run.max(1e-9)).clamp(0.0, 1.0);
+    run > 0.0
+        && (-MARGIN_M..=run + MARGIN_M).contains(&along)
+        && across.abs() <= a.size_m.width / 2.0 + MARGIN_M
+        && (b.centroid_m[2] - z).abs() <= 0.5
+}
+
 fn yaw_gap_deg(a: f64, b: f64) -> f64 {
     let d = (a - b).rem_euclid(std::f64::consts::TAU);
     d.min(std::f64::consts::TAU - d).to_degrees()
@@ -142,9 +158,13 @@ impl FleetMap {
         &self.config
     }
 
+    /// Whether two reports are one flight: the same direction of ascent,
+    /// and centroids within `merge_m`, or one's centroid over the other's
+    /// flight (seen from its foot and from its head, each report holds
+    /// the part it saw).
     fn same_place(&self, a: &StairwayReport, b: &StairwayReport) -> bool {
-        distance(a.centroid_m, b.centroid_m) < self.config.merge_m
-            && yaw_gap_deg(a.yaw_rad, b.yaw_rad) < self.config.merge_yaw_deg
+        yaw_gap_deg(a.yaw_rad, b.yaw_rad) < self.config.merge_yaw_deg
+            && (distance(a.centroid_m, b.centroid_m) < self.config.merge_m || over(a, b) || over(b, a))
     }
 
     /// Counts a refused update.
@@ -304,6 +324,22 @@ impl FleetMap {
             let wt = r.observations.max(1) as f64;
             (s + wt * r.yaw_rad.sin(), c + wt * r.yaw_rad.cos())
         });
+        // The foot from the reports that saw it, the head from those that
+        // saw it; the step count from the two when they came from different reports.
+        let ends = |seen_end: &dyn Fn(&StairwayReport) -> bool, f: &dyn Fn(&StairwayReport) -> [f64; 3]| {
+            let saw: Vec<&StairwayReport> = reports.iter().copied().filter(|r| seen_end(r)).collect();
+            let from = if saw.is_empty() { &reports } else { &saw };
+            let w: f64 = from.iter().map(|r| r.observations.max(1) as f64).sum();
+            [0, 1, 2].map(|k| from.iter().map(|r| r.observations.max(1) as f64 * f(r)[k]).sum::<f64>() / w)
+        };
+        let bottom = ends(&|r| r.seen.foot, &|r| r.bottom_m);
+        let top = ends(&|r| r.seen.head, &|r| r.top_m);
+        let most = reports.iter().map(|r| r.step_count).max().unwrap_or(0);
+        let step_count = if seen.foot && seen.head && !reports.iter().any(|r| r.seen.foot && r.seen.head) && h > 0.0 {
+            ((top[2] - bottom[2]) / h).round().max(f64::from(most)) as u32
+        } else {
+            most
+        };
         let model = StairwayReport {
             id,
             observations: reports.iter().map(|r| r.observations).sum(),
@@ -313,12 +349,13 @@ impl FleetMap {
             pitch_deg: p,
             step_height_m: h,
             step_depth_m: d,
-            step_count: reports.iter().map(|r| r.step_count).max().unwrap_or(0),
-            bottom_m: point(&|r| r.bottom_m),
-            top_m: point(&|r| r.top_m),
+            step_count,
+            bottom_m: bottom,
+            top_m: top,
             std_error: ReportStdErrors { step_height_m: h_se, step_depth_m: d_se, width_m: w_se, pitch_deg: p_se },
             converged: reports.iter().any(|r| r.converged),
             seen,
+            seen_from: reports.iter().map(|r| r.seen_from).reduce(SeenFrom::and).unwrap_or_default(),
             bottom_floor: None,
             top_floor: None,
             traversable: BTreeMap::new(),
@@ -378,10 +415,37 @@ mod tests {
             std_error: ReportStdErrors { step_height_m: se, step_depth_m: 0.01, width_m: 0.05, pitch_deg: 1.0 },
             converged: true,
             seen: Seen::WHOLE,
+            seen_from: SeenFrom::Below,
             bottom_floor: Some(0),
             top_floor: None,
             traversable: BTreeMap::new(),
         }
+    }
+
+    #[test]
+    fn a_flight_seen_from_its_foot_and_from_its_head_is_one_with_both_ends() {
+        // Ten risers of 0.2 m from x 0 (z 0) to x 2.52 (z 2). From below: the lower
+        // six edges, the head unseen; from above: the upper seven, the foot unseen.
+        let part = |id: usize, (z0, z1): (f64, f64), (foot, head): (bool, bool), from: SeenFrom| {
+            let (x0, x1) = (z0 / 0.2 * 0.28, z1 / 0.2 * 0.28);
+            let mut r = report(id, (x0 + x1) / 2.0, 0.2, 0.002, 40);
+            r.centroid_m[2] = (z0 + z1) / 2.0;
+            (r.bottom_m, r.top_m) = ([x0, 1.0, z0], [x1, 1.0, z1]);
+            r.step_count = ((z1 - z0) / 0.2).round() as u32;
+            r.seen = Seen { foot, head, sides: 2 };
+            r.seen_from = from;
+            r
+        };
+        let mut fleet = FleetMap::new(FleetConfig::default());
+        fleet.update("below", vec![part(0, (0.0, 1.2), (true, false), SeenFrom::Below)], 1.0);
+        fleet.update("above", vec![part(0, (0.6, 2.0), (false, true), SeenFrom::Above)], 1.0);
+        let map = fleet.stairways();
+        assert_eq!(map.len(), 1, "one flight: {map:?}");
+        let m = &map[0].model;
+        assert_eq!(m.seen_from, SeenFrom::Both);
+        assert!(m.seen.foot && m.seen.head);
+        assert!(m.bottom_m[2].abs() < 1e-9 && (m.top_m[2] - 2.0).abs() < 1e-9, "each end from the report that saw it");
+        assert_eq!(m.step_count, 10, "counted between the two ends");
     }
 
     #[test]

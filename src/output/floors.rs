@@ -61,13 +61,13 @@ pub fn floor_picture(
     };
     for slot in portals {
         let p = &slot.portal;
-        if p.bottom_floor != floor && p.top_floor != Some(floor) {
+        if p.bottom_floor != Some(floor) && p.top_floor != Some(floor) {
             continue;
         }
         let (a, b) = (to_px([p.bottom_m[0], p.bottom_m[1]]), to_px([p.top_m[0], p.top_m[1]]));
         let colour = verdict_colour(slot);
         crate::output::draw::draw_thick_segment(&mut img, a, b, colour, 2);
-        let end = if p.bottom_floor == floor { a } else { b };
+        let end = if p.bottom_floor == Some(floor) { a } else { b };
         crate::output::draw::draw_disc(&mut img, end, 5.0, colour);
     }
     if let Some(plan) = plan {

@@ -188,7 +188,7 @@ pub fn stairway_array(findings: &Findings, robot_id: &str, stamp: Time) -> Stair
         .into_iter()
         .map(|m| {
             let p = findings.portal_of(m.id).map(|(_, p)| p);
-            stairway(m, (p.map(|p| p.bottom_floor), p.and_then(|p| p.top_floor)), vec![robot_id.to_owned()])
+            stairway(m, (p.and_then(|p| p.bottom_floor), p.and_then(|p| p.top_floor)), vec![robot_id.to_owned()])
         })
         .collect();
     StairwayArray {

@@ -33,7 +33,7 @@ use stairway_plugin::{CellIndex, GridGeometry, Occupancy, OccupancyGrid, Portal}
 
 use crate::costmap::Costmap;
 use crate::robot::RobotProfile;
-use crate::verdict::{judge, Verdict, VerdictConfig};
+use crate::verdict::{judge, judge_descent, Verdict, VerdictConfig};
 
 /// What an edge of the graph is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -156,8 +156,10 @@ struct Floor {
 pub struct PortalSlot {
     /// The portal.
     pub portal: Portal,
-    /// The current robot's verdict.
+    /// The current robot's verdict on climbing it.
     pub verdict: Verdict,
+    /// The current robot's verdict on going down it.
+    pub descent: Verdict,
     /// Foot node for the current robot, when the landing has room for it.
     foot: Option<NodeIndex>,
     /// Head node for the current robot, when the top landing is mapped and has room.
@@ -289,9 +291,11 @@ impl FloorPlanner {
     /// Adds a portal; returns its index.
     pub fn add_portal(&mut self, portal: Portal) -> usize {
         let verdict = judge(&self.robot, &portal, &self.verdicts);
+        let descent = judge_descent(&self.robot, &portal, &self.verdicts);
         self.portals.push(PortalSlot {
             portal,
             verdict,
+            descent,
             foot: None,
             head: None,
             anchor_problem: None,
@@ -311,6 +315,7 @@ impl FloorPlanner {
             return false;
         };
         slot.verdict = judge(&self.robot, &portal, &self.verdicts);
+        slot.descent = judge_descent(&self.robot, &portal, &self.verdicts);
         slot.portal = portal;
         self.anchor(index, false);
         true
@@ -324,8 +329,10 @@ impl FloorPlanner {
             f.costmap = Costmap::inflate(&f.grid, &self.robot);
         }
         for i in 0..self.portals.len() {
-            let v = judge(&self.robot, &self.portals[i].portal, &self.verdicts);
-            self.portals[i].verdict = v;
+            let portal = &self.portals[i].portal;
+            let (up, down) =
+                (judge(&self.robot, portal, &self.verdicts), judge_descent(&self.robot, portal, &self.verdicts));
+            (self.portals[i].verdict, self.portals[i].descent) = (up, down);
             self.anchor(i, true);
         }
     }
@@ -340,19 +347,22 @@ impl FloorPlanner {
         let p = &slot.portal;
         let yaw = p.yaw_rad();
         let reach = 1.0f64.max(2.0 * self.robot.circumscribed_radius_m());
-        let foot = self.landing(p.bottom_floor, p.bottom_m, yaw + std::f64::consts::PI, reach);
+        let foot = p.bottom_floor.and_then(|f| self.landing(f, p.bottom_m, yaw + std::f64::consts::PI, reach));
         let head = p.top_floor.and_then(|f| self.landing(f, p.top_m, yaw, reach));
-        let problem = match (foot, head, p.top_floor) {
-            (_, _, None) => Some("its top floor is not mapped yet".to_owned()),
-            (None, _, _) => Some("no free cell for this robot at its foot".to_owned()),
-            (_, None, _) => Some("no free cell for this robot at its head".to_owned()),
+        let problem = match (foot, head, p.bottom_floor, p.top_floor) {
+            (_, _, None, _) => Some("its bottom floor is not mapped yet".to_owned()),
+            (_, _, _, None) => Some("its top floor is not mapped yet".to_owned()),
+            (None, _, _, _) => Some("no free cell for this robot at its foot".to_owned()),
+            (_, None, _, _) => Some("no free cell for this robot at its head".to_owned()),
             _ => None,
         };
-        let ok = slot.verdict.ok;
+        let (up, down) = (slot.verdict.ok, slot.descent.ok);
         let mut edges = Vec::new();
-        if let (true, Some((a, b))) = (ok, foot.zip(head)) {
-            edges.push(self.graph.add_edge(a, b, Link::Up(index as u32)));
-            if self.robot.may_descend {
+        if let Some((a, b)) = foot.zip(head) {
+            if up {
+                edges.push(self.graph.add_edge(a, b, Link::Up(index as u32)));
+            }
+            if down {
                 edges.push(self.graph.add_edge(b, a, Link::Down(index as u32)));
             }
         }
@@ -463,7 +473,8 @@ impl FloorPlanner {
                 let f = &self.floors[floor];
                 self.step_cost(f, a, to - f.offset, link)
             }
-            Link::Up(p) | Link::Down(p) => self.portals[p as usize].verdict.cost,
+            Link::Up(p) => self.portals[p as usize].verdict.cost,
+            Link::Down(p) => self.portals[p as usize].descent.cost,
         }
     }
 

@@ -13,7 +13,7 @@ fn portal(bottom_floor: usize, top_floor: usize, from: [f64; 2], to: [f64; 2], h
     Portal {
         stairway: bottom_floor * 10 + top_floor,
         name: None,
-        bottom_floor,
+        bottom_floor: Some(bottom_floor),
         top_floor: Some(top_floor),
         bottom_m: [from[0], from[1], 0.0],
         top_m: [to[0], to[1], 3.0],

@@ -13,8 +13,10 @@ pub struct Portal {
     pub stairway: usize,
     /// A human name (a building's stairway name), if any.
     pub name: Option<String>,
-    /// Index of the floor at the foot, lowest floor 0.
-    pub bottom_floor: usize,
+    /// Index of the floor at the foot, lowest floor 0, or `None` when
+    /// nothing is mapped down there yet (a flight seen from its head): the
+    /// portal then leads down to an unexplored floor.
+    pub bottom_floor: Option<usize>,
     /// Index of the floor at the top, or `None` when nothing is mapped up
     /// there yet: the portal then leads to an exploration frontier.
     pub top_floor: Option<usize>,
@@ -42,7 +44,7 @@ pub struct Portal {
 
 impl Portal {
     /// The portal of a modeled stairway between two floors.
-    pub fn from_model(model: &StairwayModel, bottom_floor: usize, top_floor: Option<usize>) -> Self {
+    pub fn from_model(model: &StairwayModel, bottom_floor: Option<usize>, top_floor: Option<usize>) -> Self {
         Self {
             stairway: model.id,
             name: None,

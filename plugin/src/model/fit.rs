@@ -68,10 +68,38 @@ pub fn register_to_lattice(
     Some(shift)
 }
 
+/// The floors a flight joins, as far as its observations know them: the
+/// one at its foot, where the robot stood below it or saw the floor beyond
+/// its lowest nosing, and the one at its head, where the robot stood above it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Floors {
+    /// Height of the floor at the foot \[m\].
+    pub foot: Option<f64>,
+    /// Height of the floor at the head \[m\].
+    pub head: Option<f64>,
+}
+
+impl From<f64> for Floors {
+    /// The floor at the foot, as a robot below an ascending flight knows it.
+    fn from(foot: f64) -> Self {
+        Floors { foot: Some(foot), head: None }
+    }
+}
+
 /// Algorithm 2 on one aggregate: the model, or `None` when it shows no flight
 /// (no plane, or fewer than two edges).
-pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64) -> Option<StairwayModel> {
-    let (normal, points) = edge_plane(grid, floor_z, config, seed)?;
+///
+/// With the foot's floor known, the edges are counted from it. With only the
+/// head's, they are counted down from it, and the lowest edge seen is taken
+/// for the first: the count is then a lower bound, and `seen.foot` says so.
+pub fn fit_model(
+    grid: &VoxelGrid,
+    floors: impl Into<Floors>,
+    config: &ModelConfig,
+    seed: u64,
+) -> Option<StairwayModel> {
+    let floors = floors.into();
+    let (normal, points) = edge_plane(grid, floors, config, seed)?;
     let up = Vector3::z();
     // The plane rises along -(its normal's horizontal part).
     let ascent = Vector3::new(-normal.x, -normal.y, 0.0).try_normalize(1e-6)?;
@@ -90,10 +118,26 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
     let used = fit.indexed;
     let span = used.iter().map(|(n, _)| *n).max().unwrap_or(0);
     let at = |n: f64| (low.0 + n * d, low.1 + n * h);
+    let floor_z = match floors {
+        Floors { foot: Some(foot), .. } => foot,
+        // Counted down from the head, whose nosing is the head's floor edge: the
+        // edges missing above the highest seen, the seen ones, and one rise below the lowest.
+        Floors { foot: None, head: Some(head) } => {
+            let missing = ((head - at(span as f64).1) / h).round().max(0.0);
+            head - (missing + span as f64 + 1.0) * h
+        }
+        Floors { foot: None, head: None } => low.1 - h,
+    };
     // Lattice index of the lowest edge counted from the floor: edge k stands at floor + (k + 1) h.
     let first = ((low.1 - floor_z) / h).round() as i64 - 1;
     let first = first.max(0);
-    let step_count = (first + span + 1) as u32;
+    let seen_count = first + span + 1;
+    // With both floors known, the head's floor stands a whole number of rises above the foot's.
+    let between = match floors {
+        Floors { foot: Some(foot), head: Some(head) } => Some(((head - foot) / h).round() as i64),
+        _ => None,
+    };
+    let step_count = between.filter(|&n| n >= seen_count && n < 1000).unwrap_or(seen_count) as u32;
     let width = aggregate_width(&used, config.voxel_m);
     // Pitch from the lattice: the angle of the nosing line, atan(h / d). The
     // RANSAC plane through the same edges agrees within its noise, but h and d
@@ -134,6 +178,7 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
         edges_m,
         estimate,
         seen: Default::default(),
+        seen_from: Default::default(),
         differences_m: differences.map(|(h, d)| [h, d]),
         std_error: StdErrors {
             step_height_m: se_h,
@@ -153,19 +198,26 @@ pub fn fit_model(grid: &VoxelGrid, floor_z: f64, config: &ModelConfig, seed: u64
 /// normal pointing up.
 fn edge_plane(
     grid: &VoxelGrid,
-    floor_z: f64,
+    floors: Floors,
     config: &ModelConfig,
     seed: u64,
 ) -> Option<(Vector3<f64>, Vec<Point3<f64>>)> {
     let cells = grid.centroids();
     let indices: Vec<[i64; 3]> = cells.iter().map(|(i, _)| *i).collect();
     let keep = outliers::keep_inliers(&indices, config.outlier_neighbours, config.outlier_std_ratio);
-    // Step edges stand a riser or more above the floor: a line on the floor
+    // Step edges stand a riser or more above the foot's floor: a line on the floor
     // (the foot of the first riser, a wall's foot along the same line) is
-    // none, and left in it would pull the plane down to the floor.
-    let low = floor_z + config.min_edge_height_m;
-    let points: Vec<Point3<f64>> =
-        cells.iter().zip(&keep).filter(|(_, &k)| k).map(|((_, p), _)| *p).filter(|p| p.z >= low).collect();
+    // none, and left in it would pull the plane down to the floor. None
+    // stands above the head's floor, whose own edge is the top nosing.
+    let low = floors.foot.map_or(f64::NEG_INFINITY, |z| z + config.min_edge_height_m);
+    let high = floors.head.map_or(f64::INFINITY, |z| z + config.min_edge_height_m);
+    let points: Vec<Point3<f64>> = cells
+        .iter()
+        .zip(&keep)
+        .filter(|(_, &k)| k)
+        .map(|((_, p), _)| *p)
+        .filter(|p| (low..=high).contains(&p.z))
+        .collect();
     let (plane, inliers) = ransac::fit_plane(&points, config.ransac_threshold_m, config.ransac_iterations, seed)?;
     let points: Vec<Point3<f64>> = points.iter().zip(&inliers).filter(|(_, &k)| k).map(|(p, _)| *p).collect();
     let normal = if plane.normal.z < 0.0 { -plane.normal } else { plane.normal };

@@ -22,7 +22,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::detect::EdgeObservation;
-pub use fit::{fit_model, register_to_lattice};
+pub use fit::{fit_model, register_to_lattice, Floors};
 use voxel::VoxelGrid;
 
 /// Parameters of tracking and modeling. Every field has a default; unknown keys are an error.
@@ -209,6 +209,30 @@ impl Seen {
     }
 }
 
+/// Where a flight was seen from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SeenFrom {
+    /// From its foot's floor, looking up the flight.
+    #[default]
+    Below,
+    /// From its head's floor, looking down the flight.
+    Above,
+    /// From both.
+    Both,
+}
+
+impl SeenFrom {
+    /// Both ends' evidence together.
+    pub fn and(self, other: SeenFrom) -> SeenFrom {
+        if self == other {
+            self
+        } else {
+            SeenFrom::Both
+        }
+    }
+}
+
 /// Observations that must agree before a side, the foot or the head counts
 /// as seen: one frame's misreading (a dropout taken for a gap) is not enough.
 pub const MIN_SEEN_OBSERVATIONS: u32 = 3;
@@ -280,6 +304,10 @@ pub struct StairwayModel {
     /// was not, the flight may go on beyond `step_count`.
     #[serde(default)]
     pub seen: Seen,
+    /// Where the flight was seen from: below (the robot at its foot), above
+    /// (at its head), or both.
+    #[serde(default)]
+    pub seen_from: SeenFrom,
     /// Voxels in the aggregate.
     pub voxels: usize,
     /// Voxels left after outlier removal and RANSAC.
@@ -287,6 +315,31 @@ pub struct StairwayModel {
 }
 
 impl StairwayModel {
+    /// Whether `p` (map frame) lies over the flight: between its foot and
+    /// its head along the ascent (with a margin; beyond an end that was not
+    /// seen, as far as the flight may go on), within half its width and the
+    /// margin across, and within half a metre of its nosing line, carried
+    /// on at its pitch, in height. The part of a long flight that one end
+    /// shows joins the model of the part the other end showed this way,
+    /// though their centroids lie farther apart than the join distance.
+    pub fn over_flight(&self, p: &Point3<f64>) -> bool {
+        const MARGIN_M: f64 = 0.3;
+        let (c, s) = (self.yaw_rad.cos(), self.yaw_rad.sin());
+        let [bx, by, bz] = self.bottom_m;
+        let run = (self.top_m[0] - bx) * c + (self.top_m[1] - by) * s;
+        let (along, across) = ((p.x - bx) * c + (p.y - by) * s, -(p.x - bx) * s + (p.y - by) * c);
+        let from = if self.seen.foot { -MARGIN_M } else { f64::NEG_INFINITY };
+        let to = if self.seen.head { run + MARGIN_M } else { f64::INFINITY };
+        let slope = self.pitch_deg.to_radians().tan();
+        let z = bz + self.step_height_m + along * slope;
+        run.is_finite()
+            && run > 0.0
+            && slope.is_finite()
+            && (from..=to).contains(&along)
+            && across.abs() <= self.size_m.width / 2.0 + MARGIN_M
+            && (p.z - z).abs() <= 0.5
+    }
+
     /// Width W \[m\].
     pub fn width_m(&self) -> f64 {
         self.size_m.width
@@ -335,7 +388,13 @@ pub struct Stairway {
     observations: usize,
     since_refit: usize,
     centroid_sum: Vector3<f64>,
+    /// The robot's floor summed over the observations from below, and from above.
     floor_sum: f64,
+    #[serde(default)]
+    head_sum: f64,
+    /// Observations made from above the flight (the robot at its head).
+    #[serde(default)]
+    above: usize,
     model: Option<StairwayModel>,
     history: Vec<Parameters>,
     #[serde(default)]
@@ -353,6 +412,9 @@ struct Extent {
     sides: [u32; 2],
     /// Observations that saw the floor before the first riser.
     foot: u32,
+    /// Heights of the floors seen beyond the lowest nosing from above, in centimetre bins.
+    #[serde(default)]
+    foot_cm: std::collections::BTreeMap<i32, u32>,
     /// Heights of the landings seen beyond the top edge, in centimetre bins.
     head_cm: std::collections::BTreeMap<i32, u32>,
 }
@@ -362,13 +424,31 @@ impl Extent {
         self.whole.absorb(&other.whole);
         self.sides = [self.sides[0] + other.sides[0], self.sides[1] + other.sides[1]];
         self.foot += other.foot;
-        for (&k, &n) in &other.head_cm {
-            *self.head_cm.entry(k).or_default() += n;
+        for (bins, theirs) in [(&mut self.head_cm, &other.head_cm), (&mut self.foot_cm, &other.foot_cm)] {
+            for (&k, &n) in theirs {
+                *bins.entry(k).or_default() += n;
+            }
         }
     }
 
-    /// One observation's share, with the camera at `map_from_camera` and the robot's floor at `floor_z`.
-    fn add(&mut self, observation: &EdgeObservation, map_from_camera: &Isometry3<f64>, floor_z: f64, low: f64) {
+    /// The floor seen beyond the lowest nosing from above by the most
+    /// observations, when at least [`MIN_SEEN_OBSERVATIONS`] agree within 2 cm \[m\].
+    fn foot_below(&self) -> Option<f64> {
+        let near = |k: i32| self.foot_cm.range(k - 2..=k + 2).map(|(_, &n)| n).sum::<u32>();
+        let (k, n) = self.foot_cm.keys().map(|&k| (k, near(k))).max_by_key(|&(k, n)| (n, -k))?;
+        (n >= MIN_SEEN_OBSERVATIONS).then_some(f64::from(k) / 100.0)
+    }
+
+    /// One observation's share, with the camera at `map_from_camera` and the
+    /// robot's floor at `floor_z`, below the flight or (`from_above`) at its
+    /// head; the step edges are those whose height lies in `band`.
+    fn add(
+        &mut self,
+        observation: &EdgeObservation,
+        map_from_camera: &Isometry3<f64>,
+        (floor_z, from_above): (f64, bool),
+        band: (f64, f64),
+    ) {
         let normal = map_from_camera.rotation * observation.plane.normal;
         let n = if normal.z < 0.0 { -normal } else { normal };
         let Some(ascent) = (-Vector3::new(n.x, n.y, 0.0)).try_normalize(1e-9) else { return };
@@ -378,7 +458,11 @@ impl Extent {
         let mut longest_whole = 0.0f64;
         for line in &observation.lines {
             let [a, b] = line.ends_in_camera.map(|p| map_from_camera * p);
-            if (a.z + b.z) / 2.0 < low {
+            // Seen from above, each nosing is an occluding edge along its whole
+            // length, and the walks along it read the tread below for empty
+            // space beside the flight: its ends say nothing yet, and its width
+            // stays a lower bound.
+            if from_above || !(band.0..=band.1).contains(&((a.z + b.z) / 2.0)) {
                 continue;
             }
             for end in line.ends_seen.iter().filter_map(|e| e.point()) {
@@ -396,13 +480,24 @@ impl Extent {
         if longest_whole > 0.0 {
             self.whole.add(longest_whole);
         }
-        if observation.foot_in_camera.is_some_and(|p| ((map_from_camera * p).z - floor_z).abs() <= FOOT_FLOOR_M) {
-            self.foot += 1;
-        }
-        if let Some(p) = observation.head_in_camera {
-            let z = (map_from_camera * p).z;
+        let bin = |bins: &mut std::collections::BTreeMap<i32, u32>, z: f64| {
             if z.is_finite() && z.abs() < 1e4 {
-                *self.head_cm.entry((z * 100.0).round() as i32).or_default() += 1;
+                *bins.entry((z * 100.0).round() as i32).or_default() += 1;
+            }
+        };
+        let foot = observation.foot_in_camera.map(|p| (map_from_camera * p).z);
+        if from_above {
+            // The robot stands on the head's floor; a floor beyond the lowest nosing is the foot's.
+            bin(&mut self.head_cm, floor_z);
+            if let Some(z) = foot {
+                bin(&mut self.foot_cm, z);
+            }
+        } else {
+            if foot.is_some_and(|z| (z - floor_z).abs() <= FOOT_FLOOR_M) {
+                self.foot += 1;
+            }
+            if let Some(p) = observation.head_in_camera {
+                bin(&mut self.head_cm, (map_from_camera * p).z);
             }
         }
     }
@@ -417,8 +512,10 @@ impl Extent {
         } else {
             0
         };
+        let foot_z = model.bottom_m[2];
+        let foot_below = self.foot_below().is_some_and(|z| (z - foot_z).abs() <= half);
         Seen {
-            foot: enough(self.foot),
+            foot: enough(self.foot) || foot_below,
             head: enough(head),
             sides: self.sides.iter().filter(|&&n| enough(n)).count() as u8,
         }
@@ -523,6 +620,8 @@ impl Stairway {
             since_refit: 0,
             centroid_sum: Vector3::zeros(),
             floor_sum: 0.0,
+            head_sum: 0.0,
+            above: 0,
             model: None,
             history: Vec::new(),
             lengths: EdgeLengths::default(),
@@ -563,8 +662,22 @@ impl Stairway {
         }
     }
 
-    fn floor_z(&self) -> f64 {
-        self.floor_sum / self.observations.max(1) as f64
+    /// The floors at the foot and the head, as the observations know them:
+    /// the robot's own floor below and above, else a floor seen beyond the
+    /// lowest nosing by enough observations from above.
+    fn floors(&self) -> Floors {
+        let below = self.observations.saturating_sub(self.above);
+        let foot = (below > 0).then(|| self.floor_sum / below as f64).or_else(|| self.extent.foot_below());
+        Floors { foot, head: (self.above > 0).then(|| self.head_sum / self.above as f64) }
+    }
+
+    /// Where the flight was seen from.
+    fn seen_from(&self) -> SeenFrom {
+        match (self.observations > self.above, self.above > 0) {
+            (true, true) => SeenFrom::Both,
+            (false, true) => SeenFrom::Above,
+            _ => SeenFrom::Below,
+        }
     }
 }
 
@@ -644,7 +757,7 @@ impl StairwayTracker {
             .iter()
             .enumerate()
             .map(|(i, s)| (i, (s.tracked_centroid() - centroid).norm()))
-            .filter(|(_, d)| *d <= join)
+            .filter(|&(i, d)| d <= join || self.stairways[i].model.as_ref().is_some_and(|m| m.over_flight(&centroid)))
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(i, _)| i);
         let index = match nearest {
@@ -659,25 +772,39 @@ impl StairwayTracker {
         let mut points: Vec<Point3<f64>> = observation.points_in_camera.iter().map(|p| map_from_camera * p).collect();
         if self.config.register_observations {
             if let Some(model) = s.model.as_ref() {
-                register_to_lattice(model, s.floor_z(), &mut points, self.config.nosing_window_m);
+                register_to_lattice(model, model.bottom_m[2], &mut points, self.config.nosing_window_m);
             }
         }
         s.grid.insert(points);
-        // The observation's longest edge above the floor, across the map's XY plane.
-        let low = floor_z_m + self.config.min_edge_height_m;
+        // Seen from above when the edges lie below the robot's floor: it stands at the head.
+        let from_above = centroid.z < floor_z_m;
+        // The step edges stand a riser or more above the floor at the foot, and
+        // at most at the floor at the head (its edge is the top nosing).
+        let band = if from_above {
+            (f64::NEG_INFINITY, floor_z_m + self.config.min_edge_height_m)
+        } else {
+            (floor_z_m + self.config.min_edge_height_m, f64::INFINITY)
+        };
+        let on_flight = |[a, b]: &[Point3<f64>; 2]| (band.0..=band.1).contains(&((a.z + b.z) / 2.0));
+        // The observation's longest edge, across the map's XY plane.
         let longest = observation
             .lines
             .iter()
             .map(|l| l.ends_in_camera.map(|p| map_from_camera * p))
-            .filter(|[a, b]| (a.z + b.z) / 2.0 >= low)
+            .filter(on_flight)
             .map(|[a, b]| (a.x - b.x).hypot(a.y - b.y))
             .fold(0.0, f64::max);
         s.lengths.add(longest);
-        s.extent.add(observation, map_from_camera, floor_z_m, low);
+        s.extent.add(observation, map_from_camera, (floor_z_m, from_above), band);
         s.observations += 1;
         s.since_refit += 1;
         s.centroid_sum += centroid.coords;
-        s.floor_sum += floor_z_m;
+        if from_above {
+            s.head_sum += floor_z_m;
+            s.above += 1;
+        } else {
+            s.floor_sum += floor_z_m;
+        }
         let id = s.id;
         if s.since_refit >= self.config.refit_every {
             self.refit(index);
@@ -717,9 +844,10 @@ impl StairwayTracker {
         if config.prune_after_observations > 0 {
             s.grid.prune(u32::try_from(config.prune_after_observations).unwrap_or(u32::MAX));
         }
-        let fitted = fit_model(&s.grid, s.floor_z(), &config, s.id as u64);
+        let fitted = fit_model(&s.grid, s.floors(), &config, s.id as u64);
         let Some(mut model) = fitted else { return };
         model.seen = s.extent.seen(&model);
+        model.seen_from = s.seen_from();
         let whole = (model.seen.sides == 2 && s.extent.whole.len() >= MIN_WIDTH_OBSERVATIONS)
             .then(|| s.extent.whole.mode_width())
             .flatten()
@@ -732,6 +860,11 @@ impl StairwayTracker {
             model.size_m.width = w;
             model.std_error.width_m = se;
             model.width_source = source;
+        }
+        // Both sides count only where edges seen whole give the width: with
+        // fewer of them the width is the lower bound that one side promises.
+        if model.width_source != WidthSource::WholeEdges {
+            model.seen.sides = model.seen.sides.min(1);
         }
         model.id = s.id;
         model.observations = s.observations;
@@ -761,10 +894,13 @@ impl StairwayTracker {
             'search: for i in 0..self.stairways.len() {
                 for j in i + 1..self.stairways.len() {
                     let (a, b) = (&self.stairways[i], &self.stairways[j]);
-                    if a.model.is_some()
-                        && b.model.is_some()
-                        && (a.tracked_centroid() - b.tracked_centroid()).norm() <= self.config.join_distance_m
-                    {
+                    let (Some(ma), Some(mb)) = (&a.model, &b.model) else { continue };
+                    let (ca, cb) = (a.tracked_centroid(), b.tracked_centroid());
+                    // One flight seen from both ends: each model over the other's
+                    // part, rising the same way.
+                    let same_way = (ma.yaw_rad - mb.yaw_rad).cos() > 20f64.to_radians().cos();
+                    let over = same_way && (ma.over_flight(&cb) || mb.over_flight(&ca));
+                    if (ca - cb).norm() <= self.config.join_distance_m || over {
                         pair = Some((i, j));
                         break 'search;
                     }
@@ -777,6 +913,8 @@ impl StairwayTracker {
             keep.observations += absorbed.observations;
             keep.centroid_sum += absorbed.centroid_sum;
             keep.floor_sum += absorbed.floor_sum;
+            keep.head_sum += absorbed.head_sum;
+            keep.above += absorbed.above;
             keep.lengths.absorb(&absorbed.lengths);
             keep.extent.absorb(&absorbed.extent);
             keep.history.clear();

@@ -73,7 +73,7 @@ pub fn portal_of(t: &StairTruth, bottom_floor: usize, top_floor: usize) -> Porta
     Portal {
         stairway: bottom_floor * 1000 + top_floor,
         name: Some(t.name.clone()),
-        bottom_floor,
+        bottom_floor: Some(bottom_floor),
         top_floor: Some(top_floor),
         bottom_m: t.bottom_m,
         top_m: t.top_m,
@@ -105,7 +105,8 @@ fn floor_grid(building: &Building, solids: &[Solid], portals: &[Portal], i: usiz
     let floor = &building.floors[i];
     let z = floor.elevation_m;
     let mut grid = OccupancyGrid::unknown(g, z);
-    let flights: Vec<&Portal> = portals.iter().filter(|p| p.bottom_floor == i || p.top_floor == Some(i)).collect();
+    let flights: Vec<&Portal> =
+        portals.iter().filter(|p| p.bottom_floor == Some(i) || p.top_floor == Some(i)).collect();
     let infinite_ground = i == 0 && floor.slabs.is_empty();
     for (k, cell) in grid.cells.iter_mut().enumerate() {
         let xy = g.center_of(g.cell_at(k));
