@@ -44,6 +44,18 @@ fn the_office_run_finds_both_floors_both_stairways_and_plans_over_them() {
             t.top_m
         );
     }
+    // The last leg looks down the main stairway from its head: the same flight, one stairway,
+    // its count taken between the two floors.
+    let main_truth = truth.iter().find(|t| t.name == "main").unwrap();
+    let main = result
+        .mapper
+        .stairways()
+        .into_iter()
+        .find(|m| (m.bottom_m[0] - main_truth.bottom_m[0]).hypot(m.bottom_m[1] - main_truth.bottom_m[1]) < 0.6)
+        .unwrap();
+    assert_eq!(main.seen_from, stairway_plugin::SeenFrom::Both, "main: {main:?}");
+    assert!(main.seen.foot && main.seen.head, "main: {:?}", main.seen);
+    assert_eq!(main.step_count, main_truth.step_count, "main: its count between the floors");
     let place = |name: &str, floor: usize| {
         let p = b.places.iter().find(|p| p.name == name).unwrap();
         Waypoint { floor, xy_m: p.position_m }
