@@ -130,6 +130,48 @@ fn the_negatives_give_no_stairway() {
 }
 
 #[test]
+fn drops_seen_from_above_give_no_stairway() {
+    // A mezzanine's railed edge over a hall 3 m down, a loading dock, one step down, a
+    // ramp down and a sunken floor, each swept whole from the floor above, driven to
+    // 0.5 m from its edge with the camera pitched 40 deg down as for a flight's head.
+    let mut dir: Vec<_> = std::fs::read_dir("maps/negatives-down").unwrap().map(|e| e.unwrap().path()).collect();
+    dir.sort();
+    assert_eq!(dir.iter().filter(|p| p.extension().is_some_and(|e| e == "toml")).count(), 5);
+    for path in dir.iter().filter(|p| p.extension().is_some_and(|e| e == "toml")) {
+        let b = building::load(path).unwrap();
+        let mut config = SimConfig::default();
+        config.mount.tilt_deg = 40.0;
+        config.trajectory.near_m = 0.5;
+        let sim = Simulation::new(&b, config).unwrap();
+        assert!(sim.floor_z() > 0.1, "{}: swept from the floor above", path.display());
+        // The drop is in view: some frames read the floor below the robot's, or (a drop
+        // deeper than the sensor reaches from the edge) nothing where the floor ends.
+        let mut scratch = stairway_sim::SimScratch::default();
+        let camera = sim.config().camera;
+        let over_the_edge = (0..sim.len()).step_by(30).filter(|&k| {
+            let f = sim.frame(k, &mut scratch).unwrap();
+            let (w, h) = (f.depth.width(), f.depth.height());
+            let samples: Vec<(u32, u32)> =
+                (0..h).step_by(8).flat_map(|v| (0..w).step_by(8).map(move |u| (u, v))).collect();
+            let heights: Vec<f64> = samples
+                .iter()
+                .filter_map(|&(u, v)| {
+                    let z = f.depth.get(u, v)?;
+                    Some((f.map_from_camera * camera.back_project(f64::from(u), f64::from(v), f64::from(z))).z)
+                })
+                .collect();
+            let under = heights.iter().filter(|&&z| z < sim.floor_z() - 0.1).count();
+            under >= 100 || 10 * (samples.len() - heights.len()) >= samples.len()
+        });
+        assert!(over_the_edge.count() >= 3, "{}: the drop never came into view", path.display());
+        let result =
+            eval::run_sequence(&sim, &DetectorConfig::default(), &ModelConfig::default(), usize::MAX, true).unwrap();
+        println!("{}: {} frames, {} detections", path.display(), result.frames, result.detections);
+        assert!(result.models.is_empty(), "{}: {} stairways", path.display(), result.models.len());
+    }
+}
+
+#[test]
 fn one_real_observation_gives_a_plausible_step_height() {
     let (found, up, why) = super::real_data::detect_real(1);
     let observation = found.unwrap_or_else(|| panic!("no detection: {why}"));
