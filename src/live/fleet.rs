@@ -276,10 +276,15 @@ impl FleetMap {
     fn fuse(&self, id: usize, group: &[usize]) -> FleetStairway {
         let members: Vec<&Contribution> = group.iter().map(|&i| &self.contributions[i]).collect();
         let reports: Vec<&StairwayReport> = members.iter().map(|c| &c.report).collect();
-        let by_obs = |f: &dyn Fn(&StairwayReport) -> f64| {
-            let w: f64 = reports.iter().map(|r| r.observations.max(1) as f64).sum();
-            reports.iter().map(|r| r.observations.max(1) as f64 * f(r)).sum::<f64>() / w
+        // Means weighted by observations, over some of the reports or all.
+        let mean_over = |from: &[&StairwayReport], f: &dyn Fn(&StairwayReport) -> f64| {
+            let w: f64 = from.iter().map(|r| r.observations.max(1) as f64).sum();
+            from.iter().map(|r| r.observations.max(1) as f64 * f(r)).sum::<f64>() / w
         };
+        let point_over = |from: &[&StairwayReport], f: &dyn Fn(&StairwayReport) -> [f64; 3]| {
+            [0, 1, 2].map(|k| mean_over(from, &|r| f(r)[k]))
+        };
+        let by_obs = |f: &dyn Fn(&StairwayReport) -> f64| mean_over(&reports, f);
         // Inverse-variance weighting. A zero error counts as `floor` (no
         // estimate is exact); an unknown one as ten times the value, so it
         // weighs little but still counts when it is all there is.
@@ -318,7 +323,7 @@ impl FleetMap {
         let (d, d_se) = fused(&|r| r.step_depth_m, &|r| r.std_error.step_depth_m, 1e-3);
         let (w, w_se) = fused_over(widths, &|r| r.size_m.width, &|r| r.std_error.width_m, 5e-3);
         let (p, p_se) = fused(&|r| r.pitch_deg, &|r| r.std_error.pitch_deg, 0.05);
-        let point = |f: &dyn Fn(&StairwayReport) -> [f64; 3]| [0, 1, 2].map(|k| by_obs(&|r| f(r)[k]));
+        let point = |f: &dyn Fn(&StairwayReport) -> [f64; 3]| point_over(&reports, f);
         // The mean direction of ascent, weighted by observations.
         let (s, c) = reports.iter().fold((0.0, 0.0), |(s, c), r| {
             let wt = r.observations.max(1) as f64;
@@ -328,9 +333,7 @@ impl FleetMap {
         // saw it; the step count from the two when they came from different reports.
         let ends = |seen_end: &dyn Fn(&StairwayReport) -> bool, f: &dyn Fn(&StairwayReport) -> [f64; 3]| {
             let saw: Vec<&StairwayReport> = reports.iter().copied().filter(|r| seen_end(r)).collect();
-            let from = if saw.is_empty() { &reports } else { &saw };
-            let w: f64 = from.iter().map(|r| r.observations.max(1) as f64).sum();
-            [0, 1, 2].map(|k| from.iter().map(|r| r.observations.max(1) as f64 * f(r)[k]).sum::<f64>() / w)
+            point_over(if saw.is_empty() { &reports } else { &saw }, f)
         };
         let bottom = ends(&|r| r.seen.foot, &|r| r.bottom_m);
         let top = ends(&|r| r.seen.head, &|r| r.top_m);

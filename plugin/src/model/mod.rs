@@ -456,13 +456,13 @@ impl Extent {
         let centre = map_from_camera * observation.centroid_in_camera();
         let mut sides = [false; 2];
         let mut longest_whole = 0.0f64;
-        for line in &observation.lines {
+        // Seen from above, each nosing is an occluding edge along its whole
+        // length, and the walks along it read the tread below for empty space
+        // beside the flight: its ends say nothing yet, and its width stays a lower bound.
+        let surveyed = if from_above { &[][..] } else { &observation.lines[..] };
+        for line in surveyed {
             let [a, b] = line.ends_in_camera.map(|p| map_from_camera * p);
-            // Seen from above, each nosing is an occluding edge along its whole
-            // length, and the walks along it read the tread below for empty
-            // space beside the flight: its ends say nothing yet, and its width
-            // stays a lower bound.
-            if from_above || !(band.0..=band.1).contains(&((a.z + b.z) / 2.0)) {
+            if !(band.0..=band.1).contains(&((a.z + b.z) / 2.0)) {
                 continue;
             }
             for end in line.ends_seen.iter().filter_map(|e| e.point()) {
