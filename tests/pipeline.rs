@@ -5,9 +5,9 @@ use std::path::Path;
 
 use stairway::input::simulated::{office_frames, office_input};
 use stairway::pipeline;
-use stairway_costmap::{FloorPlanner, RobotProfile, VerdictConfig, Waypoint};
-use stairway_plugin::MapperConfig;
-use stairway_sim::building;
+use stairway_costmap::{Costmap, FloorPlanner, RobotProfile, VerdictConfig, Waypoint, LETHAL};
+use stairway_plugin::{MapperConfig, Occupancy, OccupancyGrid};
+use stairway_sim::building::{self, SurveyedMap};
 use stairway_sim::{SimConfig, Simulation};
 
 #[test]
@@ -61,6 +61,26 @@ fn the_office_run_finds_both_floors_both_stairways_and_plans_over_them() {
         Waypoint { floor, xy_m: p.position_m }
     };
     let grids = result.mapper.floor_grids();
+    // Drops only where the survey has no floor, or a cell inside its edge (free cells off
+    // it are mostly beside furniture).
+    let survey = SurveyedMap::of(&b, 0.05);
+    for grid in &grids {
+        let truth = nearest(&survey.floors, grid.elevation_m);
+        let g = grid.geometry;
+        let xy = |i: usize| g.center_of(g.cell_at(i));
+        let drops: Vec<usize> = (0..g.len()).filter(|&i| grid.cells[i].drop_m().is_some()).collect();
+        let on_floor = drops.iter().filter(|&&i| to_surveyed(truth, xy(i), false, 0.1) > 0.051).count();
+        let free = (0..g.len()).filter(|&i| grid.cells[i] == Occupancy::Free).count();
+        let off_floor = (0..g.len())
+            .filter(|&i| grid.cells[i] == Occupancy::Free && to_surveyed(truth, xy(i), true, 0.1) > 0.051)
+            .count();
+        println!(
+            "floor {:.2}: {free} free, {off_floor} off the survey; {} drops, {on_floor} on its floor",
+            grid.elevation_m,
+            drops.len()
+        );
+        assert!(on_floor * 100 <= drops.len().max(100), "{on_floor} of {} drops on the floor", drops.len());
+    }
     for (robot, expect) in [("spot", true), ("packbot", true), ("turtlebot", false), ("wheelchair", false)] {
         let profile = robots.iter().find(|r| r.name == robot).unwrap().clone();
         let mut planner =
@@ -101,4 +121,93 @@ fn the_lab_splits_into_its_floors_and_anchors_each_flight_between_the_right_two(
     assert_eq!((by_name("lobby").bottom_floor, by_name("lobby").top_floor), (Some(1), Some(2)));
     // Nothing was seen beyond the blocked flight's door: its head is a frontier, not a floor.
     assert_eq!((by_name("blocked").bottom_floor, by_name("blocked").top_floor), (Some(2), None));
+}
+
+/// The grid of `grids` nearest elevation `z`.
+fn nearest(grids: &[OccupancyGrid], z: f64) -> &OccupancyGrid {
+    grids.iter().min_by(|a, b| (a.elevation_m - z).abs().total_cmp(&(b.elevation_m - z).abs())).unwrap()
+}
+
+/// The distance from `xy` to the nearest cell of `truth` that is floor (`floor`) or is
+/// not, looked for up to `reach` \[m\].
+fn to_surveyed(truth: &OccupancyGrid, xy: [f64; 2], floor: bool, reach: f64) -> f64 {
+    let res = truth.geometry.resolution_m;
+    let n = (reach / res).ceil() as i32;
+    let mut best = f64::INFINITY;
+    for dy in -n..=n {
+        for dx in -n..=n {
+            let (ox, oy) = (f64::from(dx) * res, f64::from(dy) * res);
+            if (truth.at([xy[0] + ox, xy[1] + oy]) == Occupancy::Free) == floor {
+                best = best.min(ox.hypot(oy));
+            }
+        }
+    }
+    best
+}
+
+#[test]
+fn drops_seen_from_above_are_cliffs_for_robots_that_cannot_step_down_them() {
+    // The five drops of the descent negatives, each swept from the floor above and driven
+    // to 0.5 m from its edge with the camera pitched 40 deg down. Against the surveyed
+    // floor: free cells only on it (or one cell past its edge), drops only off it (or one
+    // cell inside its edge), and each drop lethal for every robot that may not step down
+    // as far as the truth drops. The mezzanine's hall lies beyond the sensor's reach: no
+    // reading comes back from it, so past its railing the map stays unknown.
+    let robots = RobotProfile::load_dir(Path::new("maps/robots")).unwrap();
+    // The depth each scene drops by, from its file; the ramp is floor all the way down.
+    let scenes = [
+        ("loading-dock", Some(1.2f64)),
+        ("mezzanine", None),
+        ("ramp-down", None),
+        ("single-step", Some(0.17)),
+        ("sunken-floor", Some(0.15)),
+    ];
+    for (name, drop) in scenes {
+        let path = Path::new("maps/negatives-down").join(format!("{name}.toml"));
+        let b = building::load(&path).unwrap();
+        let mut config = SimConfig::default();
+        config.mount.tilt_deg = 40.0;
+        config.trajectory.near_m = 0.5;
+        let sims = [Simulation::new(&b, config).unwrap()];
+        let z = sims[0].floor_z();
+        let result =
+            pipeline::run(office_input(&sims), "map", MapperConfig::default(), &robots, &mut |_| {}, &mut |_, _| {})
+                .unwrap();
+        let survey = SurveyedMap::of(&b, 0.05);
+        let grids = result.mapper.floor_grids();
+        let (grid, truth) = (nearest(&grids, z), nearest(&survey.floors, z));
+        let g = grid.geometry;
+        let xy = |i: usize| g.center_of(g.cell_at(i));
+        let drops: Vec<usize> = (0..g.len()).filter(|&i| grid.cells[i].drop_m().is_some()).collect();
+        let on_floor = drops.iter().filter(|&&i| to_surveyed(truth, xy(i), false, 0.1) > 0.051).count();
+        let off_floor = (0..g.len())
+            .filter(|&i| grid.cells[i] == Occupancy::Free && to_surveyed(truth, xy(i), true, 0.1) > 0.051)
+            .count();
+        println!("{name}: {} drops, {on_floor} on the surveyed floor; {off_floor} free cells off it", drops.len());
+        assert!(on_floor * 100 <= drops.len(), "{name}: {on_floor} of {} drops on the floor", drops.len());
+        if name != "ramp-down" {
+            assert!(off_floor <= 5, "{name}: {off_floor} free cells more than a cell past the floor");
+        }
+        let Some(truth_drop) = drop else {
+            continue;
+        };
+        // At least a metre of the edge, two cells deep, none said shallower than it is (by
+        // more than the octree's leaf; drops past the probe's depth are said to reach it).
+        assert!(drops.len() >= 40, "{name}: {} drops", drops.len());
+        let shallowest = drops.iter().filter_map(|&i| grid.cells[i].drop_m()).fold(f64::INFINITY, f64::min);
+        let probe = stairway_plugin::map::octree::DROP_PROBE_M;
+        assert!(shallowest + 0.05 >= truth_drop.min(probe), "{name}: a drop of {shallowest} m for {truth_drop} m");
+        for robot in &robots {
+            let cost = Costmap::inflate(grid, robot);
+            let lethal = drops.iter().filter(|&&i| cost.cost(i) == LETHAL).count();
+            let step = robot.descent_step_height_m();
+            println!("  {}: step {step:.2} m, {lethal} of {} lethal", robot.name, drops.len());
+            if truth_drop > step {
+                assert_eq!(lethal, drops.len(), "{name}: {} may not step down {truth_drop} m", robot.name);
+            } else if truth_drop + 0.1 < step {
+                // A drop whose floor below went unseen is a cliff for every robot.
+                assert!(lethal * 2 <= drops.len(), "{name}: {} may step down {truth_drop} m", robot.name);
+            }
+        }
+    }
 }

@@ -7,7 +7,10 @@
 //! `252 * exp(-cost_scaling_factor * (d - inscribed))` out to the
 //! inflation radius. Distances are exact Euclidean distances between cell
 //! centres (a separable distance transform), not a chamfer approximation.
-//! Unknown cells are [`NO_INFORMATION`]. Stairs cells are [`LETHAL`] for
+//! Unknown cells are [`NO_INFORMATION`]. A drop deeper than the robot may
+//! step down (its descent step height) is a cliff: [`LETHAL`], and
+//! inflated like an obstacle; a shallower one is driven as floor. Stairs
+//! cells are [`LETHAL`] for
 //! driving (the flight is crossed only through its portal) but are not
 //! obstacles: they inflate nothing, so a robot can drive up to the foot.
 
@@ -36,7 +39,8 @@ impl Costmap {
     /// The costmap of `grid` for `robot`.
     pub fn inflate(grid: &OccupancyGrid, robot: &RobotProfile) -> Self {
         let g = grid.geometry;
-        let obstacles: Vec<bool> = grid.cells.iter().map(|&c| c == Occupancy::Occupied).collect();
+        let cliff = |c: Occupancy| c.drop_m().is_some_and(|d| d > robot.descent_step_height_m());
+        let obstacles: Vec<bool> = grid.cells.iter().map(|&c| c == Occupancy::Occupied || cliff(c)).collect();
         let d2 = squared_distance_cells(&obstacles, g.cols, g.rows);
         let inscribed = robot.inscribed_radius_m();
         let radius = robot.inflation_radius_m.max(inscribed);
@@ -45,10 +49,14 @@ impl Costmap {
             .cells
             .iter()
             .zip(&d2)
-            .map(|(&cell, &d2)| match cell {
-                Occupancy::Occupied | Occupancy::Stairs => LETHAL,
+            .zip(&obstacles)
+            .map(|((&cell, &d2), &obstacle)| match cell {
+                _ if obstacle => LETHAL,
+                Occupancy::Stairs => LETHAL,
                 Occupancy::Unknown => NO_INFORMATION,
-                Occupancy::Free => inflated_cost(d2.sqrt() * res, inscribed, radius, robot.cost_scaling_factor),
+                Occupancy::Occupied | Occupancy::Free | Occupancy::Drop(_) => {
+                    inflated_cost(d2.sqrt() * res, inscribed, radius, robot.cost_scaling_factor)
+                }
             })
             .collect();
         Self { geometry: g, costs }
@@ -187,5 +195,24 @@ mod tests {
         assert_eq!(at(59, 10), NO_INFORMATION);
         assert_eq!(at(30, 0), LETHAL);
         assert_eq!(at(30, 1), 0, "stairs inflate nothing");
+    }
+
+    #[test]
+    fn a_drop_is_a_cliff_only_for_a_robot_that_cannot_step_down_it() {
+        let g = GridGeometry::covering([0.0, 0.0, 2.0, 1.0], 0.05);
+        let mut grid = OccupancyGrid::unknown(g, 0.0);
+        grid.cells.fill(Occupancy::Free);
+        for row in 0..g.rows {
+            grid.set(CellIndex { col: 30, row }, Occupancy::Drop(17));
+        }
+        let at = |cm: &Costmap, col| cm.cost(g.index(CellIndex { col, row: 10 }));
+        let small = RobotProfile { max_step_height_m: 0.01, length_m: 0.3, width_m: 0.3, ..RobotProfile::default() };
+        let cm = Costmap::inflate(&grid, &small);
+        assert_eq!((at(&cm, 30), at(&cm, 28)), (LETHAL, INSCRIBED), "a cliff, inflated like a wall");
+        let big = RobotProfile { max_step_height_m: 0.3, ..small.clone() };
+        assert!(Costmap::inflate(&grid, &big).passable(g.index(CellIndex { col: 30, row: 10 })));
+        // The descent's own limit decides, not the climb's.
+        let careful = RobotProfile { max_descent_step_height_m: Some(0.1), ..big };
+        assert_eq!(at(&Costmap::inflate(&grid, &careful), 30), LETHAL);
     }
 }

@@ -18,9 +18,9 @@ use serde::{Deserialize, Serialize};
 use crate::camera::PinholeCamera;
 use crate::depth::DepthImage;
 use crate::detect::{DetectError, DetectorConfig, EdgeObservation, StairEdgeDetector};
-use crate::map::octree::band;
+use crate::map::octree::{band, keep_supported_floor};
 use crate::map::{
-    ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
+    CellIndex, ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
 };
 use crate::model::{ModelConfig, ModelConfigError, StairwayModel, StairwayTracker, TrackerState};
 use octomap_sys::OccupancyTree;
@@ -57,6 +57,11 @@ pub struct Schedule {
     pub floor_merge_m: f64,
     /// Frames a floor level needs to count. Default `10`.
     pub floor_min_frames: usize,
+    /// The floor grids take the floor as seen within this radius of where
+    /// the camera stood over it \[m\]: no camera sees the floor under its
+    /// own robot. Default `0.15`, inside the smallest profile's footprint
+    /// (the humanoid's 0.28 m width).
+    pub stood_radius_m: f64,
 }
 
 impl Default for Schedule {
@@ -68,6 +73,7 @@ impl Default for Schedule {
             elevation_resolution_m: 0.05,
             floor_merge_m: 0.25,
             floor_min_frames: 10,
+            stood_radius_m: 0.15,
         }
     }
 }
@@ -115,6 +121,9 @@ pub struct MapperSnapshot {
     pub detections: usize,
     /// Frames the octree took.
     pub octree_frames: usize,
+    /// Where the camera stood: its position over the floor's level \[m\].
+    #[serde(default)]
+    pub stood_m: Vec<[f64; 3]>,
     /// The octree, `.bt` bytes (not in the JSON: stored beside it).
     #[serde(skip)]
     pub octree_bt: Vec<u8>,
@@ -147,6 +156,7 @@ pub struct StairwayMapper {
     detections: usize,
     last_octree_pose: Option<Isometry3<f64>>,
     octree_frames: usize,
+    stood_m: Vec<[f64; 3]>,
 }
 
 /// The stair edges of one frame for [`StairwayMapper::feed_detected`]:
@@ -203,6 +213,9 @@ impl StairwayMapper {
         if !(s.elevation_resolution_m >= 0.01 && s.elevation_resolution_m <= 1.0) {
             return Err(MapperError::Schedule("elevation_resolution_m must lie in [0.01, 1]".into()));
         }
+        if !(0.0..=2.0).contains(&s.stood_radius_m) {
+            return Err(MapperError::Schedule("stood_radius_m must lie in [0, 2]".into()));
+        }
         Ok(Self {
             detector: StairEdgeDetector::new(config.detector.clone())?,
             tracker: StairwayTracker::new(config.model.clone())?,
@@ -213,6 +226,7 @@ impl StairwayMapper {
             detections: 0,
             last_octree_pose: None,
             octree_frames: 0,
+            stood_m: Vec::new(),
             config,
         })
     }
@@ -278,6 +292,7 @@ impl StairwayMapper {
         let floor_z = self.floor_under(map_from_camera);
         if let Some(z) = floor_z {
             self.add_level(z);
+            self.add_stood([map_from_camera.translation.x, map_from_camera.translation.y, z]);
         }
         let detected = observation.is_some();
         if let (Some(o), Some(z)) = (observation, floor_z) {
@@ -318,6 +333,43 @@ impl StairwayMapper {
         (best.1 .0 >= 20).then(|| best.1 .1 / best.1 .0 as f64)
     }
 
+    /// Records where the camera stood, once per `stood_radius_m` moved.
+    fn add_stood(&mut self, p: [f64; 3]) {
+        let (r, merge) = (self.config.schedule.stood_radius_m, self.config.schedule.floor_merge_m);
+        let near = |q: &[f64; 3]| (q[0] - p[0]).hypot(q[1] - p[1]) < r && (q[2] - p[2]).abs() < merge;
+        // The last few are where a moving robot was a moment ago.
+        if !self.stood_m.iter().rev().take(8).any(near) {
+            self.stood_m.push(p);
+        }
+    }
+
+    /// Marks free the unknown cells of `grid` within `stood_radius_m` of
+    /// where the camera stood over its floor.
+    fn mark_stood_on(&self, grid: &mut OccupancyGrid) {
+        let g = grid.geometry;
+        let r = self.config.schedule.stood_radius_m;
+        let reach = (r / g.resolution_m).ceil() as isize;
+        let (merge, z) = (self.config.schedule.floor_merge_m, grid.elevation_m);
+        for p in self.stood_m.iter().filter(|p| (p[2] - z).abs() < merge) {
+            let Some(c) = g.cell_of([p[0], p[1]]) else {
+                continue;
+            };
+            for dr in -reach..=reach {
+                for dc in -reach..=reach {
+                    let (col, row) = (c.col as isize + dc, c.row as isize + dr);
+                    if col < 0 || row < 0 || col as usize >= g.cols || row as usize >= g.rows {
+                        continue;
+                    }
+                    let cell = CellIndex { col: col as usize, row: row as usize };
+                    let [x, y] = g.center_of(cell);
+                    if (x - p[0]).hypot(y - p[1]) <= r && grid.get(cell) == Occupancy::Unknown {
+                        grid.set(cell, Occupancy::Free);
+                    }
+                }
+            }
+        }
+    }
+
     fn add_level(&mut self, z: f64) {
         let merge = self.config.schedule.floor_merge_m;
         match self.levels.iter_mut().find(|l| (l.sum / l.frames as f64 - z).abs() < merge) {
@@ -337,6 +389,7 @@ impl StairwayMapper {
             frames: self.frames,
             detections: self.detections,
             octree_frames: self.octree_frames,
+            stood_m: self.stood_m.clone(),
             octree_bt: self.octree.tree().to_bt_bytes()?,
         })
     }
@@ -352,6 +405,10 @@ impl StairwayMapper {
         mapper.levels = snapshot.levels.into_iter().map(|(sum, frames)| Level { sum, frames }).collect();
         (mapper.frames, mapper.detections, mapper.octree_frames) =
             (snapshot.frames, snapshot.detections, snapshot.octree_frames);
+        if snapshot.stood_m.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(MapperError::Restore("a position stood on is not finite".into()));
+        }
+        mapper.stood_m = snapshot.stood_m;
         if !snapshot.octree_bt.is_empty() {
             let mut tree = OccupancyTree::from_bt_bytes(&snapshot.octree_bt)?;
             if (tree.resolution_m() - mapper.config.octree.resolution_m).abs() > 1e-9 {
@@ -472,8 +529,11 @@ impl StairwayMapper {
     /// A 2D occupancy grid per floor, from the octree (it holds every
     /// floor at once, where the 2.5D elevation grid holds one height per
     /// cell): occupied where an occupied leaf reaches into 0.1-1.0 m above
-    /// the floor, free where a free leaf does and none is occupied; the
-    /// cells under each flight are stairs.
+    /// the floor and free where only free leaves do, kept free where the
+    /// floor's surface was seen, a drop where the space below its level was
+    /// seen empty instead (see
+    /// [`keep_supported_floor`]),
+    /// and free where the robot stood; the cells under each flight are stairs.
     pub fn floor_grids(&self) -> Vec<OccupancyGrid> {
         let portals = self.portals();
         self.floors()
@@ -481,6 +541,8 @@ impl StairwayMapper {
             .enumerate()
             .filter_map(|(i, &z)| {
                 let mut grid = band(self.octree.tree(), z + 0.1, z + 1.0, z)?;
+                keep_supported_floor(self.octree.tree(), &mut grid, self.config.octree.min_drop_m);
+                self.mark_stood_on(&mut grid);
                 for p in portals.iter().filter(|p| p.bottom_floor == Some(i) || p.top_floor == Some(i)) {
                     mark_flight(&mut grid, p);
                 }

@@ -28,14 +28,16 @@ fn info(grid: &OccupancyGrid, stamp: Time) -> MapMetaData {
 }
 
 /// A floor's occupancy: 100 occupied, 0 free, -1 unknown; stairs are 100
-/// (a driving robot must not enter a flight; the planner crosses it as a portal).
+/// (a driving robot must not enter a flight; the planner crosses it as a
+/// portal), and so are drops (the map is not a robot's: its costmap says
+/// which drops it may step down).
 pub fn map_msg(grid: &OccupancyGrid, frame_id: &str, stamp: Time) -> OccupancyGridMsg {
     let data = grid
         .cells
         .iter()
         .map(|c| match c {
             Occupancy::Free => 0,
-            Occupancy::Occupied | Occupancy::Stairs => 100,
+            Occupancy::Occupied | Occupancy::Stairs | Occupancy::Drop(_) => 100,
             Occupancy::Unknown => -1,
         })
         .collect();

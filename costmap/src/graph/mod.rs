@@ -221,8 +221,10 @@ impl PartialOrd for Open {
     }
 }
 
+/// A cell the robot may drive over, if its costmap lets it stand there (a
+/// drop only when shallow enough for it).
 fn walkable(c: Occupancy) -> bool {
-    matches!(c, Occupancy::Free | Occupancy::Unknown)
+    matches!(c, Occupancy::Free | Occupancy::Unknown | Occupancy::Drop(_))
 }
 
 impl FloorPlanner {

@@ -109,6 +109,21 @@ pub enum Occupancy {
     /// Under a stair flight: not an obstacle, but crossed only by climbing
     /// the flight, through its portal.
     Stairs,
+    /// No floor here: the space below the floor's level was seen empty, to
+    /// at most this many centimetres down (a ledge, a dock's edge, a pit, a
+    /// stairwell beside its flight). A cliff for a robot that cannot step
+    /// down that far.
+    Drop(u16),
+}
+
+impl Occupancy {
+    /// The depth of a [`Occupancy::Drop`] \[m\]; `None` for any other cell.
+    pub fn drop_m(self) -> Option<f64> {
+        match self {
+            Self::Drop(cm) => Some(f64::from(cm) / 100.0),
+            _ => None,
+        }
+    }
 }
 
 /// The occupancy of one floor.
@@ -150,8 +165,8 @@ impl OccupancyGrid {
     }
 
     /// The grid as a binary PGM in `map_server`'s trinary convention: 254
-    /// free, 0 occupied, 205 unknown; stairs are drawn free (the flight is
-    /// not a wall), and the image's first row is the grid's highest y.
+    /// free, 0 occupied or a drop, 205 unknown; stairs are drawn free (the
+    /// flight is not a wall), and the image's first row is the grid's highest y.
     pub fn to_pgm(&self) -> Vec<u8> {
         let GridGeometry { cols, rows, .. } = self.geometry;
         let mut out = format!("P5\n# stairway occupancy, {} m/cell\n{cols} {rows}\n255\n", self.geometry.resolution_m)
@@ -160,7 +175,7 @@ impl OccupancyGrid {
         for row in (0..rows).rev() {
             out.extend(self.cells[row * cols..(row + 1) * cols].iter().map(|c| match c {
                 Occupancy::Free | Occupancy::Stairs => 254u8,
-                Occupancy::Occupied => 0,
+                Occupancy::Occupied | Occupancy::Drop(_) => 0,
                 Occupancy::Unknown => 205,
             }));
         }

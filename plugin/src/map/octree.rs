@@ -30,13 +30,23 @@ pub struct OctreeConfig {
     /// five), and with one ray per pixel the octree took 9 % more of
     /// `stairway run`'s time on the office, for the same report.
     pub ray_per_leaf: bool,
+    /// A floor's cell with no surface seen is a drop when the space below
+    /// its level is seen empty at least this far down \[m\]. Default `0.1`:
+    /// two leaves, so that one stray deep reading, which clears the leaf
+    /// under the floor its ray ends in, marks no drop.
+    pub min_drop_m: f64,
 }
 
 impl Default for OctreeConfig {
     fn default() -> Self {
-        Self { resolution_m: 0.05, max_range_m: 4.5, pixel_stride: 6, ray_per_leaf: true }
+        Self { resolution_m: 0.05, max_range_m: 4.5, pixel_stride: 6, ray_per_leaf: true, min_drop_m: 0.1 }
     }
 }
+
+/// How far below a floor drops are probed \[m\]: deeper than any robot
+/// profile's step limit, so a deeper drop is as much a cliff; it is
+/// reported at this depth.
+pub const DROP_PROBE_M: f64 = 1.0;
 
 /// An OctoMap occupancy tree in the map frame.
 #[derive(Debug)]
@@ -141,6 +151,82 @@ pub fn band(tree: &OccupancyTree, z_lo: f64, z_hi: f64, elevation_m: f64) -> Opt
     Some(grid)
 }
 
+/// How far the floor's surface may lie from its estimated level \[m\]:
+/// the level is a mean over frames, and the Kinect's noise at a few metres,
+/// seen at a grazing angle, spreads the surface's readings about as much.
+const SURFACE_TOLERANCE_M: f64 = 0.015;
+
+/// What the tree shows under a cell that is free above a floor.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Under {
+    /// The floor's surface: an occupied leaf at its level.
+    Floor,
+    /// No surface at the level and empty space below it.
+    Empty {
+        /// Seen empty this far below the level \[m\].
+        seen_m: f64,
+        /// Where the floor below lies at most \[m\].
+        depth_m: f64,
+    },
+    /// Neither seen.
+    Unseen,
+}
+
+/// Which of `under`'s answers holds at `xy` for the floor at `z`.
+fn under(tree: &OccupancyTree, xy: [f64; 2], z: f64) -> Under {
+    let res = tree.resolution_m();
+    let at = |h: f64| tree.query([xy[0], xy[1], h]).0;
+    let surface = [z - SURFACE_TOLERANCE_M, z, z + SURFACE_TOLERANCE_M];
+    if surface.iter().any(|&h| at(h) == octomap_sys::Occupancy::Occupied) {
+        return Under::Floor;
+    }
+    // Leaf k under the lowest the surface may be in has its centre here
+    // (OctoMap's leaves lie on multiples of `res`).
+    let lowest = ((z - SURFACE_TOLERANCE_M) / res).floor();
+    let centre = |k: usize| (lowest - k as f64 + 0.5) * res;
+    let probes = (DROP_PROBE_M / res).ceil() as usize;
+    let free = (1..=probes).take_while(|&k| at(centre(k)) == octomap_sys::Occupancy::Free).count();
+    if free == 0 {
+        return Under::Unseen;
+    }
+    let seen = z - (centre(free) - res / 2.0);
+    // The lower floor lies within the leaf that ends the empty run when it is occupied;
+    // where it is unknown, the floor below was not seen and may lie anywhere deeper.
+    let depth = if at(centre(free + 1)) == octomap_sys::Occupancy::Occupied { seen + res } else { DROP_PROBE_M };
+    Under::Empty { seen_m: seen, depth_m: depth.min(DROP_PROBE_M) }
+}
+
+/// Keeps a floor's free cells (at `grid.elevation_m`) only where there is
+/// floor to stand on: where the tree holds the floor's surface in the cell
+/// or in one of its eight neighbours (a surface seen at a grazing angle is
+/// hit in every other cell or so). A free cell whose surface is missing and
+/// whose space below the floor's level is empty at least `min_drop_m` down
+/// becomes [`Occupancy::Drop`]: a ledge, a dock's edge, a pit, a stairwell
+/// beside its flight. Its depth is the bottom of the empty space seen plus
+/// the leaf under it when that leaf is occupied (the lower floor lies
+/// within it), else [`DROP_PROBE_M`] (the floor below was not seen: as
+/// deep as any cliff). Any other free cell is unknown: the space
+/// above it was seen, the floor under it was not. A floor seen from below
+/// is solid slab under its level, which rays never enter: no drop there.
+pub fn keep_supported_floor(tree: &OccupancyTree, grid: &mut OccupancyGrid, min_drop_m: f64) {
+    let g = grid.geometry;
+    let z = grid.elevation_m;
+    let found: Vec<Option<Under>> = (0..g.len())
+        .map(|i| (grid.cells[i] == Occupancy::Free).then(|| under(tree, g.center_of(g.cell_at(i)), z)))
+        .collect();
+    let floor_at = |i: usize| found[i] == Some(Under::Floor);
+    for (i, f) in found.iter().enumerate() {
+        grid.cells[i] = match f {
+            None | Some(Under::Floor) => continue,
+            Some(Under::Empty { seen_m, depth_m }) if *seen_m + 1e-9 >= min_drop_m => {
+                Occupancy::Drop((depth_m * 100.0).ceil() as u16)
+            }
+            Some(_) if g.neighbours(i).any(|(j, _)| floor_at(j)) => Occupancy::Free,
+            Some(_) => Occupancy::Unknown,
+        };
+    }
+}
+
 /// Occupied and free volume of a tree's leaves \[m^3\].
 pub fn volumes_m3(tree: &OccupancyTree) -> (f64, f64) {
     let threshold = tree.sensor_model().occupancy_threshold;
@@ -152,4 +238,40 @@ pub fn volumes_m3(tree: &OccupancyTree) -> (f64, f64) {
             (occ, free + v)
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn free_cells_keep_their_floor_or_become_drops_or_unknown() {
+        // Floor at z = 0 for x < 1; then nothing seen under the level to 1.5; then a drop to
+        // a floor 0.31 m lower to 2.5, and nothing seen again; the band above free everywhere.
+        let mut tree = OccupancyTree::new(0.05).unwrap();
+        for i in 0..60 {
+            let x = 0.025 + 0.05 * f64::from(i);
+            for _ in 0..3 {
+                for h in [0.125, 0.175] {
+                    tree.update_node([x, 0.025, h], false).unwrap();
+                }
+                if x < 1.0 {
+                    tree.update_node([x, 0.025, 0.01], true).unwrap();
+                } else if (1.5..2.5).contains(&x) {
+                    for k in 0..6 {
+                        tree.update_node([x, 0.025, -0.025 - 0.05 * f64::from(k)], false).unwrap();
+                    }
+                    tree.update_node([x, 0.025, -0.31], true).unwrap();
+                }
+            }
+        }
+        let mut grid = band(&tree, 0.1, 1.0, 0.0).unwrap();
+        keep_supported_floor(&tree, &mut grid, 0.1);
+        let at = |x: f64| grid.at([x, 0.025]);
+        assert_eq!(at(0.5), Occupancy::Free);
+        assert_eq!(at(1.025), Occupancy::Free, "a cell past the floor's edge");
+        assert_eq!(at(1.25), Occupancy::Unknown, "no floor seen, nothing below");
+        assert_eq!(at(2.0), Occupancy::Drop(35), "the lower floor lies in the leaf under the empty run");
+        assert_eq!(at(2.8), Occupancy::Unknown);
+    }
 }
