@@ -11,12 +11,14 @@
 //! - [`engine`]: `stairway run`'s three threads: input, detection, and the
 //!   pipeline with its outputs;
 //! - [`eval`]: Table I's evaluation against a simulation's ground truth;
+//! - [`explore`]: closed-loop exploration of a simulated building;
 //! - [`live`]: Zenoh: the node, the fleet merger, the player;
 //! - [`ros`]: ROS 2 messages in CDR and the rosbag2 writer;
 //! - [`fuzz`]: the fuzz targets of every decoder of outside bytes.
 
 pub mod engine;
 pub mod eval;
+pub mod explore;
 pub mod fuzz;
 pub mod input;
 pub mod live;

@@ -9,6 +9,7 @@ pub use common::scratch;
 
 mod buildings;
 mod detect;
+mod explore;
 mod fuzz;
 mod model;
 mod octomap;

@@ -26,6 +26,7 @@
 //! ```
 
 pub mod costmap;
+pub mod explore;
 pub mod floors;
 pub mod frontier;
 pub mod graph;
@@ -33,6 +34,7 @@ pub mod robot;
 pub mod verdict;
 
 pub use costmap::{Costmap, INSCRIBED, LETHAL, NO_INFORMATION};
+pub use explore::{ExploreConfig, ExploreGoal, ExploreTarget, Explorer};
 pub use floors::{FloorGraph, FloorLink};
 pub use frontier::{frontiers, Frontier, FrontierGoal, FrontierTarget};
 pub use graph::{FloorPlanner, Plan, PlanError, PortalSlot, PortalUse, Waypoint};

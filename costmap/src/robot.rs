@@ -50,6 +50,12 @@ pub struct RobotProfile {
     pub limit_weight: f64,
     /// Extra cost per metre of floor at the highest inflated cost (252). Default `2.0`.
     pub inflation_weight: f64,
+    /// Driving speed on a floor \[m/s\]; flights are taken at half of it. Default `0.5`.
+    pub speed_m_s: f64,
+    /// Turning speed on the spot \[deg/s\]. Default `45`.
+    pub turn_rate_deg_s: f64,
+    /// Height of the depth camera's optical centre above the floor \[m\]. Default `0.45`.
+    pub camera_height_m: f64,
 }
 
 impl Default for RobotProfile {
@@ -73,6 +79,9 @@ impl Default for RobotProfile {
             pitch_weight: 2.0,
             limit_weight: 4.0,
             inflation_weight: 2.0,
+            speed_m_s: 0.5,
+            turn_rate_deg_s: 45.0,
+            camera_height_m: 0.45,
         }
     }
 }
@@ -168,6 +177,16 @@ impl RobotProfile {
         w("pitch_weight", self.pitch_weight)?;
         w("limit_weight", self.limit_weight)?;
         w("inflation_weight", self.inflation_weight)?;
+        range(
+            "speed_m_s",
+            self.speed_m_s,
+            self.speed_m_s > 0.0 && self.speed_m_s <= 10.0,
+            "a speed over 0 and up to 10 m/s",
+        )?;
+        let turn = self.turn_rate_deg_s;
+        range("turn_rate_deg_s", turn, turn > 0.0 && turn <= 720.0, "a turn rate over 0 and up to 720 deg/s")?;
+        let h = self.camera_height_m;
+        range("camera_height_m", h, h > 0.0 && h <= 3.0, "a height over 0 and up to 3 m")?;
         let f = self.stair_cost_factor;
         range("stair_cost_factor", f, (1.0..=1e6).contains(&f), "a factor from 1 to 1e6")
     }

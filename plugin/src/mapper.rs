@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::PinholeCamera;
 use crate::depth::DepthImage;
 use crate::detect::{DetectError, DetectorConfig, EdgeObservation, StairEdgeDetector};
-use crate::map::octree::{band, keep_supported_floor};
+use crate::map::octree::{bands, keep_supported_floor};
 use crate::map::{
     CellIndex, ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
 };
@@ -60,7 +60,9 @@ pub struct Schedule {
     /// The floor grids take the floor as seen within this radius of where
     /// the camera stood over it \[m\]: no camera sees the floor under its
     /// own robot. Default `0.15`, inside the smallest profile's footprint
-    /// (the humanoid's 0.28 m width).
+    /// (the humanoid's 0.28 m width). Farther out, up to where the camera's
+    /// view meets the floor (at most 2 m), so is a cell whose space above
+    /// was seen free: a robot that starts or arrives there has not seen it.
     pub stood_radius_m: f64,
 }
 
@@ -121,9 +123,10 @@ pub struct MapperSnapshot {
     pub detections: usize,
     /// Frames the octree took.
     pub octree_frames: usize,
-    /// Where the camera stood: its position over the floor's level \[m\].
+    /// Where the camera stood: its position, the floor's level, and the
+    /// radius of the floor it could not see around it there \[m\].
     #[serde(default)]
-    pub stood_m: Vec<[f64; 3]>,
+    pub stood_m: Vec<[f64; 4]>,
     /// The octree, `.bt` bytes (not in the JSON: stored beside it).
     #[serde(skip)]
     pub octree_bt: Vec<u8>,
@@ -156,7 +159,7 @@ pub struct StairwayMapper {
     detections: usize,
     last_octree_pose: Option<Isometry3<f64>>,
     octree_frames: usize,
-    stood_m: Vec<[f64; 3]>,
+    stood_m: Vec<[f64; 4]>,
 }
 
 /// The stair edges of one frame for [`StairwayMapper::feed_detected`]:
@@ -290,9 +293,11 @@ impl StairwayMapper {
         }
         self.frames += 1;
         let floor_z = self.floor_under(map_from_camera);
-        if let Some(z) = floor_z {
+        let t = map_from_camera.translation.vector;
+        // On a flight, the treads under the camera are no floor.
+        if let Some(z) = floor_z.filter(|_| !self.on_a_flight([t.x, t.y])) {
             self.add_level(z);
-            self.add_stood([map_from_camera.translation.x, map_from_camera.translation.y, z]);
+            self.add_stood([t.x, t.y, z, blind_radius_m(camera, map_from_camera, z)]);
         }
         let detected = observation.is_some();
         if let (Some(o), Some(z)) = (observation, floor_z) {
@@ -333,10 +338,21 @@ impl StairwayMapper {
         (best.1 .0 >= 20).then(|| best.1 .1 / best.1 .0 as f64)
     }
 
+    /// Whether `xy` lies over a modelled flight, between its foot and its head.
+    fn on_a_flight(&self, xy: [f64; 2]) -> bool {
+        self.tracker.stairways().iter().any(|m| {
+            let (c, s) = (m.yaw_rad.cos(), m.yaw_rad.sin());
+            let (dx, dy) = (xy[0] - m.bottom_m[0], xy[1] - m.bottom_m[1]);
+            let run = (m.top_m[0] - m.bottom_m[0]) * c + (m.top_m[1] - m.bottom_m[1]) * s;
+            let (along, across) = (dx * c + dy * s, -dx * s + dy * c);
+            along > 0.0 && along < run && across.abs() <= m.size_m.width / 2.0
+        })
+    }
+
     /// Records where the camera stood, once per `stood_radius_m` moved.
-    fn add_stood(&mut self, p: [f64; 3]) {
+    fn add_stood(&mut self, p: [f64; 4]) {
         let (r, merge) = (self.config.schedule.stood_radius_m, self.config.schedule.floor_merge_m);
-        let near = |q: &[f64; 3]| (q[0] - p[0]).hypot(q[1] - p[1]) < r && (q[2] - p[2]).abs() < merge;
+        let near = |q: &[f64; 4]| (q[0] - p[0]).hypot(q[1] - p[1]) < r && (q[2] - p[2]).abs() < merge;
         // The last few are where a moving robot was a moment ago.
         if !self.stood_m.iter().rev().take(8).any(near) {
             self.stood_m.push(p);
@@ -344,13 +360,16 @@ impl StairwayMapper {
     }
 
     /// Marks free the unknown cells of `grid` within `stood_radius_m` of
-    /// where the camera stood over its floor.
-    fn mark_stood_on(&self, grid: &mut OccupancyGrid) {
+    /// where the camera stood over its floor, and the cells of
+    /// `floor_unseen` (free above, the floor under them not seen) within the
+    /// floor the camera could not see around it there: the robot stood on
+    /// that floor, and looked over the space above it.
+    fn mark_stood_on(&self, grid: &mut OccupancyGrid, floor_unseen: &[bool]) {
         let g = grid.geometry;
-        let r = self.config.schedule.stood_radius_m;
-        let reach = (r / g.resolution_m).ceil() as isize;
         let (merge, z) = (self.config.schedule.floor_merge_m, grid.elevation_m);
         for p in self.stood_m.iter().filter(|p| (p[2] - z).abs() < merge) {
+            let r = self.config.schedule.stood_radius_m.max(p[3]);
+            let reach = (r / g.resolution_m).ceil() as isize;
             let Some(c) = g.cell_of([p[0], p[1]]) else {
                 continue;
             };
@@ -362,7 +381,10 @@ impl StairwayMapper {
                     }
                     let cell = CellIndex { col: col as usize, row: row as usize };
                     let [x, y] = g.center_of(cell);
-                    if (x - p[0]).hypot(y - p[1]) <= r && grid.get(cell) == Occupancy::Unknown {
+                    let d = (x - p[0]).hypot(y - p[1]);
+                    let stood = d <= self.config.schedule.stood_radius_m;
+                    let hidden = d <= p[3] && floor_unseen[g.index(cell)];
+                    if (stood || hidden) && grid.get(cell) == Occupancy::Unknown {
                         grid.set(cell, Occupancy::Free);
                     }
                 }
@@ -536,20 +558,31 @@ impl StairwayMapper {
     /// and free where the robot stood; the cells under each flight are stairs.
     pub fn floor_grids(&self) -> Vec<OccupancyGrid> {
         let portals = self.portals();
-        self.floors()
-            .iter()
-            .enumerate()
-            .filter_map(|(i, &z)| {
-                let mut grid = band(self.octree.tree(), z + 0.1, z + 1.0, z)?;
-                keep_supported_floor(self.octree.tree(), &mut grid, self.config.octree.min_drop_m);
-                self.mark_stood_on(&mut grid);
-                for p in portals.iter().filter(|p| p.bottom_floor == Some(i) || p.top_floor == Some(i)) {
-                    mark_flight(&mut grid, p);
-                }
-                Some(grid)
-            })
-            .collect()
+        let floors = self.floors();
+        let slices: Vec<(f64, f64, f64)> = floors.iter().map(|&z| (z + 0.1, z + 1.0, z)).collect();
+        let mut grids = bands(self.octree.tree(), &slices);
+        for (i, grid) in grids.iter_mut().enumerate() {
+            let floor_unseen = keep_supported_floor(self.octree.tree(), grid, self.config.octree.min_drop_m);
+            self.mark_stood_on(grid, &floor_unseen);
+            for p in portals.iter().filter(|p| p.bottom_floor == Some(i) || p.top_floor == Some(i)) {
+                mark_flight(grid, p);
+            }
+        }
+        grids
     }
+}
+
+/// How far around the camera the floor at `floor_z` lies below its view
+/// (the image's lowest row, straight ahead), at most 2 m \[m\].
+fn blind_radius_m(camera: &PinholeCamera, map_from_camera: &Isometry3<f64>, floor_z: f64) -> f64 {
+    const MOST_M: f64 = 2.0;
+    let ray = map_from_camera.rotation * camera.ray(camera.cx, f64::from(camera.height.saturating_sub(1)));
+    let down = (-ray.z).atan2(ray.x.hypot(ray.y));
+    let height = map_from_camera.translation.z - floor_z;
+    if down <= 0.0 || height <= 0.0 {
+        return MOST_M;
+    }
+    (height / down.tan()).min(MOST_M)
 }
 
 /// Marks the cells under a portal's flight as stairs.

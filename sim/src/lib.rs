@@ -12,6 +12,7 @@ pub mod free_space;
 pub mod noise;
 pub mod odometry;
 pub mod render;
+pub mod robot;
 pub mod trajectory;
 pub mod visibility;
 

@@ -63,38 +63,48 @@ impl OdometryConfig {
         let Some(first) = truth.first() else {
             return Vec::new();
         };
+        let mut pose = self.start(first, rng);
+        let mut out = Vec::with_capacity(truth.len());
+        out.push(pose);
+        for pair in truth.windows(2) {
+            pose = self.advance(&pose, &pair[0], &pair[1], rng);
+            out.push(pose);
+        }
+        out
+    }
+
+    /// Where the robot believes it starts, at true pose `first`.
+    pub fn start(&self, first: &BasePose, rng: &mut impl Rng) -> BasePose {
         let mut normal = || rng.sample::<f64, _>(StandardNormal);
-        let mut pose = BasePose {
+        BasePose {
             x: first.x + self.initial_error_m * normal(),
             y: first.y + self.initial_error_m * normal(),
             z: first.z,
             yaw: wrap(first.yaw + self.initial_error_deg.to_radians() * normal()),
-        };
-        let mut out = Vec::with_capacity(truth.len());
-        out.push(pose);
-        for pair in truth.windows(2) {
-            let (a, b) = (pair[0], pair[1]);
-            let (c, s) = (a.yaw.cos(), a.yaw.sin());
-            let (dx, dy) = (b.x - a.x, b.y - a.y);
-            let forward = c * dx + s * dy;
-            let lateral = -s * dx + c * dy;
-            let turn = wrap(b.yaw - a.yaw);
-            let distance = forward.hypot(lateral);
-            let sd = self.translation_noise_m_per_sqrt_m * distance.sqrt();
-            let forward = forward * (1.0 + self.scale_error) + sd * normal();
-            let lateral = lateral * (1.0 + self.scale_error) + sd * normal();
-            let heading_sd = self.heading_noise_deg_per_sqrt_m.to_radians() * distance.sqrt()
-                + self.turn_noise_deg_per_sqrt_rad.to_radians() * turn.abs().sqrt();
-            let turn = turn + heading_sd * normal();
-            let (c, s) = (pose.yaw.cos(), pose.yaw.sin());
-            pose = BasePose {
-                x: pose.x + c * forward - s * lateral,
-                y: pose.y + s * forward + c * lateral,
-                z: b.z,
-                yaw: wrap(pose.yaw + turn),
-            };
-            out.push(pose);
         }
-        out
+    }
+
+    /// The odometry pose after the true motion from `a` to `b`, from `pose`.
+    pub fn advance(&self, pose: &BasePose, a: &BasePose, b: &BasePose, rng: &mut impl Rng) -> BasePose {
+        let mut normal = || rng.sample::<f64, _>(StandardNormal);
+        let (c, s) = (a.yaw.cos(), a.yaw.sin());
+        let (dx, dy) = (b.x - a.x, b.y - a.y);
+        let forward = c * dx + s * dy;
+        let lateral = -s * dx + c * dy;
+        let turn = wrap(b.yaw - a.yaw);
+        let distance = forward.hypot(lateral);
+        let sd = self.translation_noise_m_per_sqrt_m * distance.sqrt();
+        let forward = forward * (1.0 + self.scale_error) + sd * normal();
+        let lateral = lateral * (1.0 + self.scale_error) + sd * normal();
+        let heading_sd = self.heading_noise_deg_per_sqrt_m.to_radians() * distance.sqrt()
+            + self.turn_noise_deg_per_sqrt_rad.to_radians() * turn.abs().sqrt();
+        let turn = turn + heading_sd * normal();
+        let (c, s) = (pose.yaw.cos(), pose.yaw.sin());
+        BasePose {
+            x: pose.x + c * forward - s * lateral,
+            y: pose.y + s * forward + c * lateral,
+            z: b.z,
+            yaw: wrap(pose.yaw + turn),
+        }
     }
 }

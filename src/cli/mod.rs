@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 mod demo;
 mod detect;
 mod eval;
+mod explore;
 mod flags;
 mod fleet;
 mod node;
@@ -41,6 +42,8 @@ enum Command {
     Octomap(octomap::OctomapCommand),
     /// Plans a path across floors for one robot on a building's surveyed maps.
     Plan(plan::PlanArgs),
+    /// Explores a simulated building in closed loop: one robot, the pipeline's own maps.
+    Explore(explore::ExploreArgs),
     /// Runs the plugin live on a robot's ROS 2 traffic over Zenoh.
     Node(node::NodeArgs),
     /// Merges the stairways of every robot on Zenoh into one fleet map.
@@ -64,6 +67,7 @@ pub fn main() -> Result<()> {
         Some(Command::Detect(args)) => detect::run(&args),
         Some(Command::Eval(args)) => eval::run(&args),
         Some(Command::Plan(args)) => plan::run(&args),
+        Some(Command::Explore(args)) => explore::run(&args),
         Some(Command::Node(args)) => node::node(&args),
         Some(Command::Fleet(args)) => fleet::fleet(&args),
         Some(Command::Run(args)) => run::run(&args),

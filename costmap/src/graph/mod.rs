@@ -178,6 +178,11 @@ impl PortalSlot {
     pub(crate) fn foot_node(&self) -> Option<usize> {
         self.foot.map(|n| n.index())
     }
+
+    /// The graph node at the head, for the current robot.
+    pub(crate) fn head_node(&self) -> Option<usize> {
+        self.head.map(|n| n.index())
+    }
 }
 
 #[derive(Default)]
@@ -432,18 +437,43 @@ impl FloorPlanner {
     }
 
     /// The first cell the robot may stand on, walking from `from` along
-    /// `yaw` on `floor`, up to `reach` metres.
+    /// `yaw` on `floor`, up to `reach` metres; else the nearest such cell
+    /// within `reach` of `from` on that side of it (a landing narrower than
+    /// the robot's inflated footprint straight ahead, but wide to one side).
     fn landing(&self, floor: usize, from: [f64; 3], yaw: f64, reach: f64) -> Option<NodeIndex> {
         let f = self.floors.get(floor)?;
         let g = f.grid.geometry;
         let step = 0.5 * g.resolution_m;
         let n = (reach / step).ceil() as usize;
-        (0..=n).find_map(|k| {
-            let s = k as f64 * step;
-            let cell = g.cell_of([from[0] + s * yaw.cos(), from[1] + s * yaw.sin()])?;
+        let (c, s) = (yaw.cos(), yaw.sin());
+        let ahead = (0..=n).find_map(|k| {
+            let d = k as f64 * step;
+            let cell = g.cell_of([from[0] + d * c, from[1] + d * s])?;
             let i = g.index(cell);
             f.costmap.passable(i).then(|| NodeIndex::new(f.offset + i))
-        })
+        });
+        if ahead.is_some() {
+            return ahead;
+        }
+        let cells = (reach / g.resolution_m).ceil() as isize;
+        let centre = g.cell_of([from[0], from[1]])?;
+        let mut best: Option<(f64, usize)> = None;
+        for dr in -cells..=cells {
+            for dc in -cells..=cells {
+                let (col, row) = (centre.col as isize + dc, centre.row as isize + dr);
+                if col < 0 || row < 0 || col as usize >= g.cols || row as usize >= g.rows {
+                    continue;
+                }
+                let i = row as usize * g.cols + col as usize;
+                let [x, y] = g.center_of(g.cell_at(i));
+                let (dx, dy) = (x - from[0], y - from[1]);
+                let d = dx.hypot(dy);
+                if d <= reach && dx * c + dy * s >= 0.0 && f.costmap.passable(i) && best.is_none_or(|b| d < b.0) {
+                    best = Some((d, i));
+                }
+            }
+        }
+        best.map(|(_, i)| NodeIndex::new(f.offset + i))
     }
 
     pub(crate) fn floor_offset(&self, floor: usize) -> usize {
@@ -488,6 +518,17 @@ impl FloorPlanner {
     fn position(&self, node: usize) -> (usize, [f64; 2]) {
         let (floor, cell) = self.locate(node);
         (floor, self.floors[floor].grid.geometry.center_of(cell))
+    }
+
+    /// The place a graph node stands for.
+    pub(crate) fn waypoint_of(&self, node: usize) -> Waypoint {
+        let (floor, xy_m) = self.position(node);
+        Waypoint { floor, xy_m }
+    }
+
+    /// Cell size of a floor's grid \[m\].
+    pub(crate) fn resolution_m(&self, floor: usize) -> f64 {
+        self.floors[floor].grid.geometry.resolution_m
     }
 }
 

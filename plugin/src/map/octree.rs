@@ -121,34 +121,65 @@ pub fn slice(tree: &OccupancyTree, z_m: f64) -> Option<OccupancyGrid> {
 /// into the band, free where only free ones do, else unknown. The grid's
 /// elevation is `elevation_m`. `None` for an empty tree.
 pub fn band(tree: &OccupancyTree, z_lo: f64, z_hi: f64, elevation_m: f64) -> Option<OccupancyGrid> {
-    let (lo, hi) = tree.extent_m()?;
+    bands(tree, &[(z_lo, z_hi, elevation_m)]).pop()
+}
+
+/// [`band`] for each `(z_lo, z_hi, elevation_m)`, from one walk over the
+/// tree's leaves (a walk costs as much as the rest together on a large
+/// map); empty for an empty tree.
+pub fn bands(tree: &OccupancyTree, bands: &[(f64, f64, f64)]) -> Vec<OccupancyGrid> {
     let res = tree.resolution_m();
-    let g = GridGeometry::covering([lo[0], lo[1], hi[0], hi[1]], res);
-    let mut grid = OccupancyGrid::unknown(g, elevation_m);
     let threshold = tree.sensor_model().occupancy_threshold;
-    let mut leaves: Vec<Leaf> = tree
-        .leaves()
-        .into_iter()
-        .filter(|l| l.center_m[2] + l.size_m / 2.0 >= z_lo && l.center_m[2] - l.size_m / 2.0 <= z_hi)
-        .collect();
+    // Occupied above the threshold's log-odds: no exponential per leaf.
+    let occupied_above = (threshold / (1.0 - threshold)).ln();
+    let leaves = tree.leaves();
+    let Some((lo, hi)) = leaves_extent(&leaves) else {
+        return Vec::new();
+    };
     // Free first, so that occupied leaves win where both touch a cell.
-    leaves.sort_by_key(|l| l.probability() > threshold);
-    for l in leaves {
-        let value = if l.probability() > threshold { Occupancy::Occupied } else { Occupancy::Free };
-        let half = l.size_m / 2.0 - res / 4.0;
-        let (Some(a), Some(b)) = (
-            g.cell_of([l.center_m[0] - half, l.center_m[1] - half]),
-            g.cell_of([l.center_m[0] + half, l.center_m[1] + half]),
-        ) else {
-            continue;
-        };
-        for row in a.row..=b.row {
-            for col in a.col..=b.col {
-                grid.set(super::CellIndex { col, row }, value);
+    let (occupied, free): (Vec<Leaf>, Vec<Leaf>) =
+        leaves.into_iter().partition(|l| f64::from(l.log_odds) > occupied_above);
+    let leaves: Vec<(Leaf, Occupancy)> = free
+        .into_iter()
+        .map(|l| (l, Occupancy::Free))
+        .chain(occupied.into_iter().map(|l| (l, Occupancy::Occupied)))
+        .collect();
+    let g = GridGeometry::covering([lo[0], lo[1], hi[0], hi[1]], res);
+    bands
+        .iter()
+        .map(|&(z_lo, z_hi, elevation_m)| {
+            let mut grid = OccupancyGrid::unknown(g, elevation_m);
+            let inside = |l: &Leaf| l.center_m[2] + l.size_m / 2.0 >= z_lo && l.center_m[2] - l.size_m / 2.0 <= z_hi;
+            for (l, value) in leaves.iter().filter(|(l, _)| inside(l)) {
+                let half = l.size_m / 2.0 - res / 4.0;
+                let (Some(a), Some(b)) = (
+                    g.cell_of([l.center_m[0] - half, l.center_m[1] - half]),
+                    g.cell_of([l.center_m[0] + half, l.center_m[1] + half]),
+                ) else {
+                    continue;
+                };
+                for row in a.row..=b.row {
+                    for col in a.col..=b.col {
+                        grid.set(super::CellIndex { col, row }, *value);
+                    }
+                }
             }
+            grid
+        })
+        .collect()
+}
+
+/// The box holding every leaf \[m\]; `None` for none.
+fn leaves_extent(leaves: &[Leaf]) -> Option<([f64; 3], [f64; 3])> {
+    let first = leaves.first()?;
+    let (mut lo, mut hi) = (first.center_m, first.center_m);
+    for l in leaves {
+        for k in 0..3 {
+            lo[k] = lo[k].min(l.center_m[k] - l.size_m / 2.0);
+            hi[k] = hi[k].max(l.center_m[k] + l.size_m / 2.0);
         }
     }
-    Some(grid)
+    Some((lo, hi))
 }
 
 /// How far the floor's surface may lie from its estimated level \[m\]:
@@ -208,13 +239,16 @@ fn under(tree: &OccupancyTree, xy: [f64; 2], z: f64) -> Under {
 /// deep as any cliff). Any other free cell is unknown: the space
 /// above it was seen, the floor under it was not. A floor seen from below
 /// is solid slab under its level, which rays never enter: no drop there.
-pub fn keep_supported_floor(tree: &OccupancyTree, grid: &mut OccupancyGrid, min_drop_m: f64) {
+///
+/// Returns, per cell, whether it was such a free cell made unknown.
+pub fn keep_supported_floor(tree: &OccupancyTree, grid: &mut OccupancyGrid, min_drop_m: f64) -> Vec<bool> {
     let g = grid.geometry;
     let z = grid.elevation_m;
     let found: Vec<Option<Under>> = (0..g.len())
         .map(|i| (grid.cells[i] == Occupancy::Free).then(|| under(tree, g.center_of(g.cell_at(i)), z)))
         .collect();
     let floor_at = |i: usize| found[i] == Some(Under::Floor);
+    let mut unseen = vec![false; g.len()];
     for (i, f) in found.iter().enumerate() {
         grid.cells[i] = match f {
             None | Some(Under::Floor) => continue,
@@ -222,9 +256,13 @@ pub fn keep_supported_floor(tree: &OccupancyTree, grid: &mut OccupancyGrid, min_
                 Occupancy::Drop((depth_m * 100.0).ceil() as u16)
             }
             Some(_) if g.neighbours(i).any(|(j, _)| floor_at(j)) => Occupancy::Free,
-            Some(_) => Occupancy::Unknown,
+            Some(_) => {
+                unseen[i] = true;
+                Occupancy::Unknown
+            }
         };
     }
+    unseen
 }
 
 /// Occupied and free volume of a tree's leaves \[m^3\].

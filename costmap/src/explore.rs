@@ -1,0 +1,251 @@
+//! The exploration policy: which goal a robot that maps as it goes should
+//! drive to next, on the maps it has made so far.
+//!
+//! Candidates are of three kinds, each with a gain and the cost of getting
+//! there over the multi-floor graph (stairways included, at their verdicts'
+//! costs):
+//! - a frontier cluster on a mapped floor (known free cells beside unknown
+//!   ones), worth its length;
+//! - an unexplored floor at the far end of a stairway this robot may use,
+//!   worth [`ExploreConfig::new_floor_gain_m`];
+//! - a stairway not yet seen whole (its head, its foot or a side missing),
+//!   worth [`ExploreConfig::inspect_gain_m`]: the robot goes to look at it
+//!   from its foot, or from its head, before its verdict is trusted.
+//!
+//! The utility of a candidate is its gain less `travel_weight` times its
+//! cost; the best one is the goal. A place the robot has gone for
+//! `give_up_after` times (it got there and the frontier stayed, or it never
+//! got there) is given up.
+
+use serde::{Deserialize, Serialize};
+use stairway_plugin::Portal;
+
+use crate::graph::{FloorPlanner, Plan, PlanError, Waypoint};
+
+/// How the explorer weighs its candidates. Every field has a default.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExploreConfig {
+    /// Smallest frontier cluster worth a visit \[cells\]. Default `8` (0.4 m at 5 cm).
+    pub min_frontier_cells: usize,
+    /// Utility lost per unit of travel cost (metres of free floor). Default `0.5`.
+    pub travel_weight: f64,
+    /// Worth of an unexplored floor, in metres of frontier. Default `20`.
+    pub new_floor_gain_m: f64,
+    /// Worth of looking at a stairway not yet seen whole, in metres of frontier. Default `10`.
+    pub inspect_gain_m: f64,
+    /// Goals within this distance of each other are one place \[m\]. Default `0.75`.
+    pub same_place_m: f64,
+    /// Tries at one place before it is given up. Default `2`.
+    pub give_up_after: u32,
+}
+
+impl Default for ExploreConfig {
+    fn default() -> Self {
+        Self {
+            min_frontier_cells: 8,
+            travel_weight: 0.5,
+            new_floor_gain_m: 20.0,
+            inspect_gain_m: 10.0,
+            same_place_m: 0.75,
+            give_up_after: 2,
+        }
+    }
+}
+
+/// What a goal is for.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum ExploreTarget {
+    /// A frontier cluster.
+    Frontier {
+        /// Its length \[m\].
+        length_m: f64,
+    },
+    /// The unexplored floor at the far end of a stairway.
+    NewFloor {
+        /// The stairway's id ([`Portal::stairway`]).
+        stairway: usize,
+        /// Up (true) or down.
+        up: bool,
+    },
+    /// A look at a stairway not yet seen whole.
+    Inspect {
+        /// The stairway's id.
+        stairway: usize,
+    },
+}
+
+/// The goal the explorer chose.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExploreGoal {
+    /// What it is for.
+    pub target: ExploreTarget,
+    /// Where to stand.
+    pub goal: Waypoint,
+    /// Where to look on arrival \[m\].
+    pub look_at_m: [f64; 2],
+    /// Gain less weighted cost.
+    pub utility: f64,
+    /// The path there (through the stairway, for a new floor).
+    pub plan: Plan,
+}
+
+/// The policy's memory: places tried, stairways looked at.
+#[derive(Clone, Debug, Default)]
+pub struct Explorer {
+    config: ExploreConfig,
+    tries: Vec<(Waypoint, u32)>,
+    inspected: Vec<usize>,
+}
+
+impl Explorer {
+    /// An explorer that has tried nothing yet.
+    pub fn new(config: ExploreConfig) -> Self {
+        Self { config, tries: Vec::new(), inspected: Vec::new() }
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &ExploreConfig {
+        &self.config
+    }
+
+    /// Records that the robot went for `goal` (and got there or not): a
+    /// place tried `give_up_after` times is given up; a stairway looked at
+    /// is not inspected again.
+    pub fn tried(&mut self, goal: &ExploreGoal) {
+        if let ExploreTarget::Inspect { stairway } = goal.target {
+            self.inspected.push(stairway);
+        }
+        let same = self.config.same_place_m;
+        match self.tries.iter_mut().find(|(w, _)| near(w, &goal.goal, same)) {
+            Some((_, n)) => *n += 1,
+            None => self.tries.push((goal.goal, 1)),
+        }
+    }
+
+    /// Whether the place has been given up.
+    pub fn given_up(&self, w: &Waypoint) -> bool {
+        let same = self.config.same_place_m;
+        self.tries.iter().any(|(t, n)| *n >= self.config.give_up_after && near(t, w, same))
+    }
+
+    /// The best goal from `from`, `None` when nothing reachable is left.
+    pub fn next(&mut self, planner: &mut FloorPlanner, from: Waypoint) -> Result<Option<ExploreGoal>, PlanError> {
+        let s = planner.node_of("start", from)?;
+        let costs = planner.costs_from(s);
+        let c = self.config.clone();
+        // (utility, node, target, look at)
+        let mut best: Option<(f64, usize, ExploreTarget, [f64; 2])> = None;
+        let mut consider = |utility: f64, node: usize, target: ExploreTarget, look: [f64; 2]| {
+            if utility.is_finite() && best.as_ref().is_none_or(|b| utility > b.0) {
+                best = Some((utility, node, target, look));
+            }
+        };
+        for f in planner.frontiers(c.min_frontier_cells) {
+            let offset = planner.floor_offset(f.floor);
+            let reach = f.indices.iter().map(|&i| (costs[offset + i], offset + i)).min_by(|a, b| a.0.total_cmp(&b.0));
+            let Some((cost, node)) = reach.filter(|r| r.0.is_finite()) else {
+                continue;
+            };
+            if self.given_up(&planner.waypoint_of(node)) {
+                continue;
+            }
+            let length_m = f.cells as f64 * planner.resolution_m(f.floor);
+            consider(length_m - c.travel_weight * cost, node, ExploreTarget::Frontier { length_m }, f.centroid_m);
+        }
+        for slot in planner.portals() {
+            let p = &slot.portal;
+            let (foot, head) = (slot.foot_node(), slot.head_node());
+            // One end on an unexplored floor: cross the stairway when its verdict allows.
+            let crossing = match (p.bottom_floor, p.top_floor) {
+                (Some(_), None) if slot.verdict.ok => foot.zip(slot.verdict.cost).map(|(n, c)| (n, true, c)),
+                (None, Some(_)) if slot.descent.ok => head.zip(slot.descent.cost).map(|(n, c)| (n, false, c)),
+                _ => None,
+            };
+            if let Some((node, up, cross)) = crossing.filter(|(n, ..)| !self.given_up(&planner.waypoint_of(*n))) {
+                let far = if up { p.top_m } else { p.bottom_m };
+                let target = ExploreTarget::NewFloor { stairway: p.stairway, up };
+                consider(c.new_floor_gain_m - c.travel_weight * (costs[node] + cross), node, target, [far[0], far[1]]);
+            }
+            let end = [foot, head].into_iter().flatten().min_by(|a, b| costs[*a].total_cmp(&costs[*b]));
+            self.consider_inspect(planner, p, end, &costs, &mut consider);
+        }
+        Ok(best.map(|(utility, node, target, look_at_m)| {
+            let plan = planner.plan_from_costs(s, node);
+            let goal = planner.waypoint_of(node);
+            ExploreGoal { target, goal, look_at_m, utility, plan }
+        }))
+    }
+
+    /// Offers a look at `p` from `node` when it has not been seen whole nor looked at yet.
+    fn consider_inspect(
+        &self,
+        planner: &FloorPlanner,
+        p: &Portal,
+        node: Option<usize>,
+        costs: &[f64],
+        consider: &mut impl FnMut(f64, usize, ExploreTarget, [f64; 2]),
+    ) {
+        let whole = p.seen.foot && p.seen.head && p.seen.sides == 2;
+        let Some(node) = node.filter(|_| !whole && !self.inspected.contains(&p.stairway)) else {
+            return;
+        };
+        if self.given_up(&planner.waypoint_of(node)) {
+            return;
+        }
+        let middle = [(p.bottom_m[0] + p.top_m[0]) / 2.0, (p.bottom_m[1] + p.top_m[1]) / 2.0];
+        let c = &self.config;
+        consider(
+            c.inspect_gain_m - c.travel_weight * costs[node],
+            node,
+            ExploreTarget::Inspect { stairway: p.stairway },
+            middle,
+        );
+    }
+}
+
+fn near(a: &Waypoint, b: &Waypoint, within: f64) -> bool {
+    a.floor == b.floor && (a.xy_m[0] - b.xy_m[0]).hypot(a.xy_m[1] - b.xy_m[1]) <= within
+}
+
+impl FloorPlanner {
+    /// The cell nearest `w` on its floor where the robot may stand, within
+    /// `within_m` (the robot's own cell may read as a flight's or an
+    /// inflated one, where it stands at a flight's foot or by a wall).
+    pub fn nearest_standing(&self, w: Waypoint, within_m: f64) -> Option<Waypoint> {
+        let cm = self.costmap(w.floor)?;
+        let g = cm.geometry;
+        let centre = g.cell_of(w.xy_m)?;
+        let n = (within_m / g.resolution_m).ceil() as isize;
+        let mut best: Option<(f64, usize)> = None;
+        for dr in -n..=n {
+            for dc in -n..=n {
+                let (col, row) = (centre.col as isize + dc, centre.row as isize + dr);
+                if col < 0 || row < 0 || col as usize >= g.cols || row as usize >= g.rows {
+                    continue;
+                }
+                let i = row as usize * g.cols + col as usize;
+                let d = (dc as f64).hypot(dr as f64) * g.resolution_m;
+                if d <= within_m && cm.passable(i) && best.is_none_or(|b| d < b.0) {
+                    best = Some((d, i));
+                }
+            }
+        }
+        best.map(|(_, i)| Waypoint { floor: w.floor, xy_m: g.center_of(g.cell_at(i)) })
+    }
+
+    /// Per floor, per cell: whether the robot can get there from `from`
+    /// (over every floor and usable stairway).
+    pub fn reachable(&mut self, from: Waypoint) -> Result<Vec<Vec<bool>>, PlanError> {
+        let s = self.node_of("start", from)?;
+        let costs = self.costs_from(s);
+        Ok((0..self.floor_count())
+            .map(|f| {
+                let offset = self.floor_offset(f);
+                let n = self.grid(f).map_or(0, |g| g.cells.len());
+                costs[offset..offset + n].iter().map(|c| c.is_finite()).collect()
+            })
+            .collect())
+    }
+}

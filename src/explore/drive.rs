@@ -1,0 +1,140 @@
+//! Driving a plan: pure pursuit on the floor, in the frame the odometry
+//! believes, and the ride up or down a stairway's true flight.
+
+use stairway_costmap::{ExploreGoal, FloorPlanner};
+use stairway_plugin::Portal;
+use stairway_sim::building::StairTruth;
+use stairway_sim::trajectory::wrap;
+
+use super::Driver;
+
+/// The robot steers for the first point of its path at least this far ahead \[m\].
+const LOOKAHEAD_M: f64 = 0.3;
+
+/// It has reached the end of its path within this distance \[m\].
+const ARRIVED_M: f64 = 0.15;
+
+/// It drives forward only while its heading is within this of the point it steers for \[rad\]
+/// (about 35 deg); beyond, it turns on the spot.
+const DRIVE_WHILE_OFF_RAD: f64 = 0.6;
+
+/// On a flight it moves at this fraction of its floor speed.
+const STAIR_SPEED_FRACTION: f64 = 0.5;
+
+/// A true flight lies under a portal when its entry is this close to the robot \[m\].
+const FLIGHT_NEAR_M: f64 = 2.0;
+
+impl Driver<'_> {
+    /// Drives `goal`'s plan for up to `replan_s`; true when it got to the end.
+    /// Sets `stuck` when the true world stops it (a wall the map missed, no
+    /// true flight where the map has one).
+    pub(super) fn follow(&mut self, goal: &ExploreGoal, planner: &mut FloorPlanner) -> bool {
+        self.stuck = false;
+        let deadline = self.robot.time_s() + self.setup.replan_s;
+        let path = &goal.plan.path;
+        let mut crossings = goal.plan.stairways.iter();
+        let Some(first) = path.first() else {
+            return true;
+        };
+        let floor = first.floor;
+        let mut i = 0;
+        while self.robot.time_s() < deadline {
+            let o = self.robot.odom();
+            let dist = |k: usize| (path[k].xy_m[0] - o.x).hypot(path[k].xy_m[1] - o.y);
+            while i + 1 < path.len() && path[i + 1].floor == floor && dist(i) < LOOKAHEAD_M {
+                i += 1;
+            }
+            if i + 1 < path.len() && path[i + 1].floor != floor {
+                if dist(i) > ARRIVED_M {
+                    self.drive_towards(path[i].xy_m);
+                    if self.stuck {
+                        return false;
+                    }
+                    continue;
+                }
+                let Some(used) = crossings.next() else {
+                    return false;
+                };
+                let portal = planner.portals()[used.portal].portal.clone();
+                // The next plan starts on the floor the flight arrives at.
+                self.stuck = !self.ride(&portal, used.up);
+                return false;
+            }
+            if i + 1 == path.len() && dist(i) < ARRIVED_M {
+                return true;
+            }
+            self.drive_towards(path[i].xy_m);
+            if self.stuck {
+                return false;
+            }
+        }
+        false
+    }
+
+    /// One control step towards `xy`: turn, and drive while roughly facing it.
+    fn drive_towards(&mut self, xy: [f64; 2]) {
+        let dt = 1.0 / self.setup.frame_rate_hz;
+        let o = self.robot.odom();
+        let error = wrap((xy[1] - o.y).atan2(xy[0] - o.x) - o.yaw);
+        let max_turn = self.setup.robot.turn_rate_deg_s.to_radians() * dt;
+        let turn = error.clamp(-max_turn, max_turn);
+        let distance = (xy[0] - o.x).hypot(xy[1] - o.y);
+        let forward =
+            if error.abs() < DRIVE_WHILE_OFF_RAD { (self.setup.robot.speed_m_s * dt).min(distance) } else { 0.0 };
+        let t = self.robot.truth();
+        let yaw = t.yaw + turn;
+        let next = [t.x + forward * yaw.cos(), t.y + forward * yaw.sin()];
+        let floor = self.world.floor_at(t.z);
+        if forward > 0.0 && !floor.is_some_and(|f| self.world.free(f, next)) {
+            self.stuck = true;
+            return;
+        }
+        self.step(forward, turn, 0.0, 0.0);
+    }
+
+    /// Rides the true flight under `portal`, up or down, from wherever the
+    /// robot stands near its entry; false when no true flight is there.
+    pub(super) fn ride(&mut self, portal: &Portal, up: bool) -> bool {
+        let t = self.robot.truth();
+        let entry = |f: &StairTruth| if up { f.bottom_m } else { f.top_m };
+        let near = |f: &StairTruth| (entry(f)[0] - t.x).hypot(entry(f)[1] - t.y);
+        let heading_ok = |f: &StairTruth| wrap(f.yaw_rad - portal.yaw_rad()).abs() < 0.5;
+        let Some(flight) = self
+            .world
+            .flights()
+            .iter()
+            .filter(|f| heading_ok(f) && (entry(f)[2] - t.z).abs() < 0.3 && near(f) < FLIGHT_NEAR_M)
+            .min_by(|a, b| near(a).total_cmp(&near(b)))
+            .cloned()
+        else {
+            return false;
+        };
+        let (from, to) = if up { (flight.bottom_m, flight.top_m) } else { (flight.top_m, flight.bottom_m) };
+        let dt = 1.0 / self.setup.frame_rate_hz;
+        // To the entry, on the floor: turn to it, drive straight.
+        let d = (from[0] - t.x).hypot(from[1] - t.y);
+        if d > 1e-6 {
+            let towards = (from[1] - t.y).atan2(from[0] - t.x);
+            self.turn_by(wrap(towards - t.yaw));
+            let steps = (d / (self.setup.robot.speed_m_s * dt)).ceil() as usize;
+            for _ in 0..steps {
+                self.step(d / steps as f64, 0.0, 0.0, 0.0);
+            }
+        }
+        let facing = if up { flight.yaw_rad } else { wrap(flight.yaw_rad + std::f64::consts::PI) };
+        let t = self.robot.truth();
+        self.turn_by(wrap(facing - t.yaw));
+        let run = (to[0] - from[0]).hypot(to[1] - from[1]);
+        let rise = to[2] - from[2];
+        let slope = run.hypot(rise);
+        let speed = STAIR_SPEED_FRACTION * self.setup.robot.speed_m_s;
+        let steps = (slope / (speed * dt)).ceil().max(1.0) as usize;
+        let pitch = if up { flight.pitch_deg.to_radians() } else { -flight.pitch_deg.to_radians() };
+        for _ in 0..steps {
+            self.step(run / steps as f64, 0.0, rise / steps as f64, pitch);
+        }
+        self.step(0.0, 0.0, 0.0, 0.0);
+        self.rides.push((flight.name.clone(), up));
+        true
+    }
+}

@@ -1,0 +1,259 @@
+//! Closed-loop exploration in simulation: a robot that knows nothing of a
+//! building maps it as it drives, on the pipeline's own maps.
+//!
+//! Each frame the simulator renders the depth image at the robot's true
+//! pose, and the frame goes into a [`StairwayMapper`] with the pose its
+//! odometry believes (as `stairway run` feeds a recording). Every
+//! `replan_s` of simulated time, or when it reaches its goal, the robot
+//! takes the mapper's floor grids and portals into a [`FloorPlanner`] for
+//! its profile, asks the [`Explorer`] for a goal and plans to it. It drives
+//! the plan at its profile's speed; on a stairway it rides the true flight,
+//! camera running, odometry drifting. It stops when no reachable goal is
+//! left or its time is up.
+
+mod drive;
+mod report;
+mod world;
+
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use stairway_costmap::{
+    ExploreConfig, ExploreGoal, ExploreTarget, Explorer, FloorPlanner, RobotProfile, VerdictConfig, Waypoint,
+};
+use stairway_plugin::{MapperConfig, OccupancyGrid, PinholeCamera, StairwayMapper};
+use stairway_sim::building::Building;
+use stairway_sim::noise::NoiseConfig;
+use stairway_sim::odometry::OdometryConfig;
+use stairway_sim::robot::LiveRobot;
+use stairway_sim::trajectory::{wrap, BasePose, MountConfig};
+
+pub use report::{ExploreReport, FloorCoverage, RobotSummary, StairwayUse};
+use world::World;
+
+/// How far from the robot a plan may start, where its own cell is not one to stand on \[m\]:
+/// a flight's foot, ridden to, lies in the flight's cells.
+const STANDING_SEARCH_M: f64 = 1.0;
+
+/// How the robot chooses where to go.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Policy {
+    /// Frontiers on every floor, stairways its profile accepts, and unexplored floors beyond them.
+    Explore,
+    /// A 2D frontier explorer: stairs are obstacles, it stays on its start floor.
+    Flat,
+}
+
+/// One exploration run.
+#[derive(Clone, Debug)]
+pub struct ExploreSetup {
+    /// The robot.
+    pub robot: RobotProfile,
+    /// Where it starts (a floor of the building, a position on it).
+    pub start: Waypoint,
+    /// Its heading at the start \[rad\].
+    pub start_yaw_rad: f64,
+    /// Simulated time it may take \[s\].
+    pub max_time_s: f64,
+    /// Seed of the odometry's and the sensor's errors.
+    pub seed: u64,
+    /// How it chooses goals.
+    pub policy: Policy,
+    /// The explorer's weights.
+    pub explore: ExploreConfig,
+    /// Frames fed to the pipeline per simulated second. Default `10` (a 30 Hz camera's every third).
+    pub frame_rate_hz: f64,
+    /// Simulated time between plans \[s\]. Default `3`.
+    pub replan_s: f64,
+}
+
+impl ExploreSetup {
+    /// A run of `robot` from `start` with the defaults.
+    pub fn new(robot: RobotProfile, start: Waypoint) -> Self {
+        Self {
+            robot,
+            start,
+            start_yaw_rad: 0.0,
+            max_time_s: 900.0,
+            seed: 1,
+            policy: Policy::Explore,
+            explore: ExploreConfig::default(),
+            frame_rate_hz: 10.0,
+            replan_s: 3.0,
+        }
+    }
+}
+
+/// What a run leaves.
+pub struct ExploreRun {
+    /// The report.
+    pub report: ExploreReport,
+    /// The mapper at the end.
+    pub mapper: StairwayMapper,
+    /// The true path, per control step: floor index and position.
+    pub path: Vec<Waypoint>,
+}
+
+/// The live state of one run.
+struct Driver<'a> {
+    world: &'a World,
+    setup: &'a ExploreSetup,
+    robot: LiveRobot,
+    mapper: StairwayMapper,
+    camera: PinholeCamera,
+    noise: NoiseConfig,
+    path: Vec<Waypoint>,
+    rides: Vec<(String, bool)>,
+    first_visit_s: Vec<Option<f64>>,
+    last_visit_s: Vec<Option<f64>>,
+    stuck: bool,
+}
+
+/// Explores `building` as `setup` says; `progress` gets the simulated
+/// time and the explored fraction after each plan.
+pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnMut(f64, f64)) -> Result<ExploreRun> {
+    let wall = Instant::now();
+    let world = World::new(building, &setup.robot, setup.start)?;
+    if !(setup.frame_rate_hz > 0.0 && setup.replan_s > 0.0 && setup.max_time_s >= 0.0) {
+        bail!("frame rate, replanning period and time limit must be positive");
+    }
+    let z = world.floor_z(setup.start.floor);
+    let start = BasePose { x: setup.start.xy_m[0], y: setup.start.xy_m[1], z, yaw: setup.start_yaw_rad };
+    let mut driver = Driver {
+        world: &world,
+        setup,
+        robot: LiveRobot::new(start, mount_of(&setup.robot), OdometryConfig::default(), setup.seed),
+        mapper: StairwayMapper::new(MapperConfig::default()).context("the mapper")?,
+        camera: PinholeCamera::kinect_v1(),
+        noise: NoiseConfig::default(),
+        path: Vec::new(),
+        rides: Vec::new(),
+        first_visit_s: vec![None; building.floors.len()],
+        last_visit_s: vec![None; building.floors.len()],
+        stuck: false,
+    };
+    driver.visit();
+    // A look around before the first plan: the camera sees nothing behind it.
+    driver.turn_by(std::f64::consts::TAU);
+    let mut looked_around_at = Some(driver.robot.odom());
+    let mut explorer = Explorer::new(setup.explore.clone());
+    while driver.robot.time_s() < setup.max_time_s {
+        let grids = driver.mapper.floor_grids();
+        progress(driver.robot.time_s(), explored_fraction(&world, &grids));
+        let Some((goal, mut planner)) = driver.choose(&mut explorer, grids)? else {
+            // Nothing from here: on a floor just arrived at, or boxed in by what it has not
+            // seen yet. One look around where it stands, then it stops if still nothing.
+            if looked_around_at
+                .is_some_and(|p: BasePose| (p.x - driver.robot.odom().x).hypot(p.y - driver.robot.odom().y) < 0.5)
+            {
+                break;
+            }
+            looked_around_at = Some(driver.robot.odom());
+            driver.turn_by(std::f64::consts::TAU);
+            continue;
+        };
+        let reached = driver.follow(&goal, &mut planner);
+        if reached {
+            if let ExploreTarget::NewFloor { stairway, up } = goal.target {
+                // At the foot (or the head): the floor beyond is the goal.
+                let portal = planner.portals().iter().find(|s| s.portal.stairway == stairway).map(|s| s.portal.clone());
+                driver.stuck = !portal.is_some_and(|p| driver.ride(&p, up));
+            } else {
+                driver.look_at(goal.look_at_m);
+            }
+        }
+        if reached || driver.stuck {
+            explorer.tried(&goal);
+        }
+    }
+    driver.mapper.finish();
+    let report = driver.report(wall.elapsed().as_secs_f64());
+    Ok(ExploreRun { report, mapper: driver.mapper, path: driver.path })
+}
+
+/// The camera on a robot of `profile`: its height, level.
+fn mount_of(profile: &RobotProfile) -> MountConfig {
+    MountConfig { height_m: profile.camera_height_m, ..MountConfig::default() }
+}
+
+impl Driver<'_> {
+    /// Records the floor the robot is on as visited.
+    fn visit(&mut self) {
+        let t = self.robot.truth();
+        if let Some(f) = self.world.floor_at(t.z) {
+            self.first_visit_s[f].get_or_insert(self.robot.time_s());
+            self.last_visit_s[f] = Some(self.robot.time_s());
+            self.path.push(Waypoint { floor: f, xy_m: [t.x, t.y] });
+        }
+    }
+
+    /// One control step: moves, then feeds a frame when one is due.
+    fn step(&mut self, forward_m: f64, turn_rad: f64, rise_m: f64, pitch_rad: f64) {
+        let dt = 1.0 / self.setup.frame_rate_hz;
+        self.robot.step(forward_m, turn_rad, rise_m, pitch_rad, dt);
+        let depth = self.robot.render(self.world.renderer(), &self.camera, &self.noise);
+        // A frame the mapper refuses (all dropouts, say) is skipped, as `stairway run` skips it.
+        let _ = self.mapper.feed(&depth, &self.camera, &self.robot.camera_odom());
+        self.visit();
+    }
+
+    /// Turns on the spot by `angle` at the profile's turn rate, frames running.
+    fn turn_by(&mut self, angle: f64) {
+        let rate = self.setup.robot.turn_rate_deg_s.to_radians() / self.setup.frame_rate_hz;
+        let steps = (angle.abs() / rate).ceil() as usize;
+        for _ in 0..steps {
+            self.step(0.0, angle / steps as f64, 0.0, 0.0);
+        }
+    }
+
+    /// Turns to face `xy` (in the map frame the odometry believes).
+    fn look_at(&mut self, xy: [f64; 2]) {
+        let o = self.robot.odom();
+        let want = (xy[1] - o.y).atan2(xy[0] - o.x);
+        self.turn_by(wrap(want - o.yaw));
+    }
+
+    /// The planner on the maps made so far, and the explorer's goal on it.
+    fn choose(
+        &mut self,
+        explorer: &mut Explorer,
+        grids: Vec<OccupancyGrid>,
+    ) -> Result<Option<(ExploreGoal, FloorPlanner)>> {
+        if grids.is_empty() {
+            bail!("nothing mapped after the first look around: is the start inside a wall?");
+        }
+        let portals = match self.setup.policy {
+            Policy::Explore => self.mapper.portals(),
+            Policy::Flat => Vec::new(),
+        };
+        let floors = self.mapper.floors();
+        let mut planner = FloorPlanner::new(grids, portals, self.setup.robot.clone(), VerdictConfig::default())?;
+        let o = self.robot.odom();
+        let floor = nearest(&floors, o.z);
+        let from = Waypoint { floor, xy_m: [o.x, o.y] };
+        // Its own cell may read as a flight's or an inflated one: start from the nearest to stand on.
+        let Some(from) = planner.nearest_standing(from, STANDING_SEARCH_M) else {
+            return Ok(None);
+        };
+        // A start the planner refuses is no goal from here, as none is.
+        let next = explorer.next(&mut planner, from);
+        Ok(next.ok().flatten().map(|g| (g, planner)))
+    }
+}
+
+/// The explored fraction of the reachable area, over every floor, on `grids`.
+fn explored_fraction(world: &World, grids: &[OccupancyGrid]) -> f64 {
+    let (explored, reachable) =
+        world.coverage(grids).iter().fold((0.0, 0.0), |(e, r), (explored, reachable)| (e + explored, r + reachable));
+    if reachable > 0.0 {
+        explored / reachable
+    } else {
+        0.0
+    }
+}
+
+/// The index of the elevation in `floors` nearest `z` (0 when there is none).
+fn nearest(floors: &[f64], z: f64) -> usize {
+    floors.iter().enumerate().min_by(|a, b| (a.1 - z).abs().total_cmp(&(b.1 - z).abs())).map_or(0, |(i, _)| i)
+}

@@ -1,0 +1,178 @@
+//! The report of an exploration run (`report.json`, `--json`).
+
+use serde::Serialize;
+use stairway_costmap::{judge, judge_descent, VerdictConfig};
+use stairway_plugin::{Portal, SeenFrom};
+use stairway_sim::building::StairTruth;
+use stairway_sim::trajectory::wrap;
+
+use super::{Driver, Policy};
+
+/// An exploration run in numbers.
+#[derive(Clone, Debug, Serialize)]
+pub struct ExploreReport {
+    /// How the robots chose their goals.
+    pub policy: Policy,
+    /// Each robot.
+    pub robots: Vec<RobotSummary>,
+    /// Simulated time taken \[s\].
+    pub sim_time_s: f64,
+    /// Wall-clock time taken \[s\].
+    pub wall_time_s: f64,
+    /// The building's floors, lowest first.
+    pub floors: Vec<FloorCoverage>,
+    /// The stairways the robots mapped.
+    pub stairways: Vec<StairwayUse>,
+}
+
+/// One robot of a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct RobotSummary {
+    /// Its id.
+    pub robot_id: String,
+    /// Its profile's name.
+    pub robot: String,
+    /// Distance it drove, flights along their slope \[m\].
+    pub distance_m: f64,
+    /// The building floors its maps hold.
+    pub floors_known: Vec<String>,
+}
+
+/// One floor of the building.
+#[derive(Clone, Debug, Serialize)]
+pub struct FloorCoverage {
+    /// Its name.
+    pub name: String,
+    /// Free area the robot could reach by its limits, from the building's truth \[m^2\].
+    pub reachable_m2: f64,
+    /// Of that, the area its maps know as free \[m^2\].
+    pub explored_m2: f64,
+    /// `explored_m2 / reachable_m2`; 0 where nothing is reachable.
+    pub explored_fraction: f64,
+    /// When a robot first stood on it \[s\].
+    pub first_visit_s: Option<f64>,
+    /// When a robot last stood on it \[s\].
+    pub last_visit_s: Option<f64>,
+}
+
+/// A mapped stairway and what the robots did with it.
+#[derive(Clone, Debug, Serialize)]
+pub struct StairwayUse {
+    /// The stairway's id.
+    pub id: usize,
+    /// The building's flight it lies on; `None` for a false one.
+    pub truth_name: Option<String>,
+    /// Where it was seen from.
+    pub seen_from: SeenFrom,
+    /// Where its foot is \[m\].
+    pub found_at_m: [f64; 3],
+    /// Robots that went up or down it.
+    pub used_by: Vec<String>,
+    /// Robots whose profile refuses it, with the reasons.
+    pub refused_by: Vec<Refusal>,
+    /// Whether its far end stayed off every mapped floor.
+    pub leads_nowhere: bool,
+}
+
+/// A robot's refusal of a stairway.
+#[derive(Clone, Debug, Serialize)]
+pub struct Refusal {
+    /// The robot.
+    pub robot_id: String,
+    /// Why, in the verdict's words.
+    pub reasons: Vec<String>,
+}
+
+impl Driver<'_> {
+    /// The report at the end of the run.
+    pub(super) fn report(&self, wall_time_s: f64) -> ExploreReport {
+        let grids = self.mapper.floor_grids();
+        let coverage = self.world.coverage(&grids);
+        let robot_id = self.setup.robot.name.clone();
+        let floors: Vec<FloorCoverage> = self
+            .world
+            .names()
+            .iter()
+            .enumerate()
+            .map(|(i, name)| {
+                let (explored_m2, reachable_m2) = coverage[i];
+                let explored_fraction = if reachable_m2 > 0.0 { explored_m2 / reachable_m2 } else { 0.0 };
+                FloorCoverage {
+                    name: name.clone(),
+                    reachable_m2,
+                    explored_m2,
+                    explored_fraction,
+                    first_visit_s: self.first_visit_s[i],
+                    last_visit_s: self.last_visit_s[i],
+                }
+            })
+            .collect();
+        let floors_known = grids
+            .iter()
+            .filter_map(|g| self.world.floor_at(g.elevation_m).map(|f| self.world.names()[f].clone()))
+            .collect();
+        let models = self.mapper.stairways();
+        let stairways = self
+            .mapper
+            .portals()
+            .iter()
+            .map(|p| {
+                let seen_from = models.iter().find(|m| m.id == p.stairway).map_or(SeenFrom::Below, |m| m.seen_from);
+                self.stairway_use(p, seen_from)
+            })
+            .collect();
+        ExploreReport {
+            policy: self.setup.policy,
+            robots: vec![RobotSummary {
+                robot_id,
+                robot: self.setup.robot.name.clone(),
+                distance_m: self.robot.distance_m(),
+                floors_known,
+            }],
+            sim_time_s: self.robot.time_s(),
+            wall_time_s,
+            floors,
+            stairways,
+        }
+    }
+
+    fn stairway_use(&self, p: &Portal, seen_from: SeenFrom) -> StairwayUse {
+        let truth = self.world.flights().iter().find(|f| lies_on(p, f));
+        let truth_name = truth.map(|f| f.name.clone());
+        let robot_id = self.setup.robot.name.clone();
+        let used = truth_name.as_ref().is_some_and(|n| self.rides.iter().any(|(r, _)| r == n));
+        let config = VerdictConfig::default();
+        let (up, down) = (judge(&self.setup.robot, p, &config), judge_descent(&self.setup.robot, p, &config));
+        let refused_by = if up.ok || down.ok {
+            Vec::new()
+        } else {
+            let mut reasons = up.reasons;
+            reasons.extend(down.reasons.into_iter().filter(|r| r.contains("going down") || r.contains("descend")));
+            vec![Refusal { robot_id: robot_id.clone(), reasons }]
+        };
+        StairwayUse {
+            id: p.stairway,
+            truth_name,
+            seen_from,
+            found_at_m: p.bottom_m,
+            used_by: if used { vec![robot_id] } else { Vec::new() },
+            refused_by,
+            leads_nowhere: p.bottom_floor.is_none() || p.top_floor.is_none(),
+        }
+    }
+}
+
+/// Whether portal `p` lies on true flight `f`: both its ends within the
+/// flight's half width (and a margin) of the flight's centre line, rising the same way.
+fn lies_on(p: &Portal, f: &StairTruth) -> bool {
+    const MARGIN_M: f64 = 0.3;
+    let (a, b) = ([f.bottom_m[0], f.bottom_m[1]], [f.top_m[0], f.top_m[1]]);
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = (dx * dx + dy * dy).max(1e-12);
+    let off = |q: [f64; 3]| {
+        let t = (((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / len2).clamp(0.0, 1.0);
+        (q[0] - a[0] - t * dx).hypot(q[1] - a[1] - t * dy)
+    };
+    let within = f.width_m / 2.0 + MARGIN_M;
+    off(p.bottom_m) <= within && off(p.top_m) <= within && wrap(p.yaw_rad() - f.yaw_rad).abs() < 0.5
+}

@@ -1,0 +1,48 @@
+//! Closed-loop exploration of the simulated office, scored against the
+//! building's truth: the area each robot could reach by its own limits.
+
+use std::path::Path;
+
+use stairway::explore::{explore, ExploreSetup, Policy};
+use stairway_sim::building::{self, SurveyedMap};
+
+use crate::common::{office, robot};
+
+#[test]
+fn spot_climbs_to_the_upper_floor_and_the_flat_policy_stays_below() {
+    // Four simulated minutes from the office's start, knowing nothing: coverage is scored
+    // against the area Spot could truly reach on each floor.
+    let b = office();
+    let start = SurveyedMap::of(b, 0.05).place("start").unwrap();
+    let setup = ExploreSetup { max_time_s: 240.0, ..ExploreSetup::new(robot("spot"), start) };
+    let r = explore(b, &setup, &mut |_, _| {}).unwrap().report;
+    println!("{}", serde_json::to_string_pretty(&r).unwrap());
+    assert!(r.floors.iter().all(|f| f.reachable_m2 > 100.0), "{:?}", r.floors);
+    assert!(r.floors.iter().all(|f| f.first_visit_s.is_some()), "both floors visited: {:?}", r.floors);
+    let (explored, reachable) = r.floors.iter().fold((0.0, 0.0), |a, f| (a.0 + f.explored_m2, a.1 + f.reachable_m2));
+    assert!(explored >= 0.4 * reachable, "{explored:.0} of {reachable:.0} m2");
+    // Spot climbs the main flight (32 deg); the service one (45 deg, over its 35) it never uses.
+    let main = r.stairways.iter().find(|s| s.truth_name.as_deref() == Some("main")).expect("main mapped");
+    assert_eq!(main.used_by, vec!["spot".to_owned()]);
+    for s in r.stairways.iter().filter(|s| s.truth_name.as_deref() != Some("main")) {
+        assert!(s.used_by.is_empty(), "{s:?}");
+    }
+    assert!(r.sim_time_s <= setup.max_time_s + 10.0 && r.robots[0].distance_m > 20.0, "{:?}", r.robots);
+
+    let flat = ExploreSetup { policy: Policy::Flat, ..setup };
+    let r = explore(b, &flat, &mut |_, _| {}).unwrap().report;
+    assert!(r.floors[0].explored_fraction >= 0.6, "ground: {:.2}", r.floors[0].explored_fraction);
+    assert!(r.floors[1].first_visit_s.is_none() && r.floors[1].explored_m2 < 1.0, "{:?}", r.floors[1]);
+    assert!(r.stairways.iter().all(|s| s.used_by.is_empty()));
+}
+
+#[test]
+fn a_start_inside_a_wall_or_on_no_floor_is_an_error_naming_it() {
+    let b = building::load(Path::new("maps/two-floor-office/building.toml")).unwrap();
+    let bad = stairway_costmap::Waypoint { floor: 0, xy_m: [-50.0, -50.0] };
+    let err = explore(&b, &ExploreSetup::new(robot("spot"), bad), &mut |_, _| {}).err().expect("an error");
+    assert!(err.to_string().contains("inside a wall or off the floor"), "{err}");
+    let none = stairway_costmap::Waypoint { floor: 7, xy_m: [10.0, 4.0] };
+    let err = explore(&b, &ExploreSetup::new(robot("spot"), none), &mut |_, _| {}).err().expect("an error");
+    assert!(err.to_string().contains("floor 7 does not exist"), "{err}");
+}
