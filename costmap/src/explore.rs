@@ -215,24 +215,8 @@ impl FloorPlanner {
     /// inflated one, where it stands at a flight's foot or by a wall).
     pub fn nearest_standing(&self, w: Waypoint, within_m: f64) -> Option<Waypoint> {
         let cm = self.costmap(w.floor)?;
-        let g = cm.geometry;
-        let centre = g.cell_of(w.xy_m)?;
-        let n = (within_m / g.resolution_m).ceil() as isize;
-        let mut best: Option<(f64, usize)> = None;
-        for dr in -n..=n {
-            for dc in -n..=n {
-                let (col, row) = (centre.col as isize + dc, centre.row as isize + dr);
-                if col < 0 || row < 0 || col as usize >= g.cols || row as usize >= g.rows {
-                    continue;
-                }
-                let i = row as usize * g.cols + col as usize;
-                let d = (dc as f64).hypot(dr as f64) * g.resolution_m;
-                if d <= within_m && cm.passable(i) && best.is_none_or(|b| d < b.0) {
-                    best = Some((d, i));
-                }
-            }
-        }
-        best.map(|(_, i)| Waypoint { floor: w.floor, xy_m: g.center_of(g.cell_at(i)) })
+        let i = crate::graph::nearest_passable(cm, w.xy_m, within_m, |_| true)?;
+        Some(Waypoint { floor: w.floor, xy_m: cm.geometry.center_of(cm.geometry.cell_at(i)) })
     }
 
     /// Per floor, per cell: whether the robot can get there from `from`

@@ -118,15 +118,5 @@ fn parse_start(map: &SurveyedMap, text: &str) -> Result<Waypoint> {
         let names: Vec<&str> = map.places.iter().map(|(n, _)| n.as_str()).collect();
         bail!("--start {text:?}: neither X,Y,FLOOR nor a place of this building ({})", names.join(", "));
     };
-    let floor = match map.floor_index(floor) {
-        Some(i) => i,
-        None => floor.parse::<usize>().ok().filter(|&i| i < map.floor_names.len()).with_context(|| {
-            format!("--start {text:?}: no floor {floor:?} (floors: {})", map.floor_names.join(", "))
-        })?,
-    };
-    let coord = |v: &str| v.parse::<f64>().ok().filter(|v| v.is_finite());
-    let (Some(x), Some(y)) = (coord(x), coord(y)) else {
-        bail!("--start {text:?}: X and Y must be numbers in metres");
-    };
-    Ok(Waypoint { floor, xy_m: [x, y] })
+    super::plan::waypoint(map, text, floor, x, y).context("--start")
 }

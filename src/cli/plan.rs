@@ -45,10 +45,18 @@ pub fn parse_place(map: &SurveyedMap, text: &str) -> Result<Waypoint> {
         let names: Vec<&str> = map.places.iter().map(|(n, _)| n.as_str()).collect();
         bail!("{text:?}: neither FLOOR,X,Y nor a place of this building ({})", names.join(", "));
     };
+    waypoint(map, text, floor, x, y)
+}
+
+/// The point `X`, `Y` on `FLOOR` (by name, or by index among the map's
+/// floors) that `text` spelled out.
+pub fn waypoint(map: &SurveyedMap, text: &str, floor: &str, x: &str, y: &str) -> Result<Waypoint> {
     let floor = match map.floor_index(floor) {
         Some(i) => i,
         None => floor
             .parse::<usize>()
+            .ok()
+            .filter(|&i| i < map.floor_names.len())
             .with_context(|| format!("{text:?}: no floor {floor:?} (floors: {})", map.floor_names.join(", ")))?,
     };
     let coord = |v: &str| v.parse::<f64>().ok().filter(|v| v.is_finite());

@@ -455,25 +455,8 @@ impl FloorPlanner {
         if ahead.is_some() {
             return ahead;
         }
-        let cells = (reach / g.resolution_m).ceil() as isize;
-        let centre = g.cell_of([from[0], from[1]])?;
-        let mut best: Option<(f64, usize)> = None;
-        for dr in -cells..=cells {
-            for dc in -cells..=cells {
-                let (col, row) = (centre.col as isize + dc, centre.row as isize + dr);
-                if col < 0 || row < 0 || col as usize >= g.cols || row as usize >= g.rows {
-                    continue;
-                }
-                let i = row as usize * g.cols + col as usize;
-                let [x, y] = g.center_of(g.cell_at(i));
-                let (dx, dy) = (x - from[0], y - from[1]);
-                let d = dx.hypot(dy);
-                if d <= reach && dx * c + dy * s >= 0.0 && f.costmap.passable(i) && best.is_none_or(|b| d < b.0) {
-                    best = Some((d, i));
-                }
-            }
-        }
-        best.map(|(_, i)| NodeIndex::new(f.offset + i))
+        let ahead_of = |xy: [f64; 2]| (xy[0] - from[0]) * c + (xy[1] - from[1]) * s >= 0.0;
+        nearest_passable(&f.costmap, [from[0], from[1]], reach, ahead_of).map(|i| NodeIndex::new(f.offset + i))
     }
 
     pub(crate) fn floor_offset(&self, floor: usize) -> usize {
@@ -530,6 +513,35 @@ impl FloorPlanner {
     pub(crate) fn resolution_m(&self, floor: usize) -> f64 {
         self.floors[floor].grid.geometry.resolution_m
     }
+}
+
+/// The cell of `cm` nearest `from` within `reach` metres where the robot may
+/// stand and whose centre `keep` accepts, by row-major index.
+pub(crate) fn nearest_passable(
+    cm: &Costmap,
+    from: [f64; 2],
+    reach: f64,
+    keep: impl Fn([f64; 2]) -> bool,
+) -> Option<usize> {
+    let g = cm.geometry;
+    let centre = g.cell_of(from)?;
+    let n = (reach / g.resolution_m).ceil() as isize;
+    let mut best: Option<(f64, usize)> = None;
+    for dr in -n..=n {
+        for dc in -n..=n {
+            let (col, row) = (centre.col as isize + dc, centre.row as isize + dr);
+            if col < 0 || row < 0 || col as usize >= g.cols || row as usize >= g.rows {
+                continue;
+            }
+            let i = row as usize * g.cols + col as usize;
+            let xy = g.center_of(g.cell_at(i));
+            let d = (xy[0] - from[0]).hypot(xy[1] - from[1]);
+            if d <= reach && cm.passable(i) && keep(xy) && best.is_none_or(|b| d < b.0) {
+                best = Some((d, i));
+            }
+        }
+    }
+    best.map(|(_, i)| i)
 }
 
 /// The 8 neighbours of row-major cell `i` inside `g`, with the kind of step to each.
