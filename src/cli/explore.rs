@@ -30,6 +30,9 @@ pub struct ExploreArgs {
     /// How it chooses goals.
     #[arg(long, value_enum, default_value_t = Policy::Explore)]
     policy: Policy,
+    /// Odometry without drift (the pose a localiser would give): a baseline for the drift's cost.
+    #[arg(long)]
+    no_drift: bool,
     /// Folder for `report.json`.
     #[arg(long, default_value = "out/explore")]
     out: PathBuf,
@@ -47,12 +50,15 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     if !(args.max_time.is_finite() && args.max_time >= 0.0) {
         bail!("--max-time {}: must be a number of seconds, at least 0", args.max_time);
     }
-    let setup = ExploreSetup {
+    let mut setup = ExploreSetup {
         max_time_s: args.max_time,
         seed: args.seed,
         policy: args.policy,
         ..ExploreSetup::new(robot, start)
     };
+    if args.no_drift {
+        setup.odometry = stairway_sim::odometry::OdometryConfig::perfect();
+    }
     let bar = (!args.json).then(|| {
         let bar = indicatif::ProgressBar::new(args.max_time.ceil() as u64);
         bar.set_style(

@@ -66,6 +66,8 @@ pub struct ExploreSetup {
     pub frame_rate_hz: f64,
     /// Simulated time between plans \[s\]. Default `3`.
     pub replan_s: f64,
+    /// The odometry's errors. Default: the recordings' drift.
+    pub odometry: OdometryConfig,
 }
 
 impl ExploreSetup {
@@ -81,6 +83,7 @@ impl ExploreSetup {
             explore: ExploreConfig::default(),
             frame_rate_hz: 10.0,
             replan_s: 3.0,
+            odometry: OdometryConfig::default(),
         }
     }
 }
@@ -123,7 +126,7 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
     let mut driver = Driver {
         world: &world,
         setup,
-        robot: LiveRobot::new(start, mount_of(&setup.robot), OdometryConfig::default(), setup.seed),
+        robot: LiveRobot::new(start, mount_of(&setup.robot), setup.odometry.clone(), setup.seed),
         mapper: StairwayMapper::new(MapperConfig::default()).context("the mapper")?,
         camera: PinholeCamera::kinect_v1(),
         noise: NoiseConfig::default(),
