@@ -54,9 +54,7 @@ impl Costmap {
                 _ if obstacle => LETHAL,
                 Occupancy::Stairs => LETHAL,
                 Occupancy::Unknown => NO_INFORMATION,
-                Occupancy::Occupied | Occupancy::Free | Occupancy::Drop(_) => {
-                    inflated_cost(d2.sqrt() * res, inscribed, radius, robot.cost_scaling_factor)
-                }
+                _ => inflated_cost(d2.sqrt() * res, inscribed, radius, robot.cost_scaling_factor),
             })
             .collect();
         Self { geometry: g, costs }

@@ -143,9 +143,7 @@ impl Explorer {
             }
         };
         for f in planner.frontiers(c.min_frontier_cells) {
-            let offset = planner.floor_offset(f.floor);
-            let reach = f.indices.iter().map(|&i| (costs[offset + i], offset + i)).min_by(|a, b| a.0.total_cmp(&b.0));
-            let Some((cost, node)) = reach.filter(|r| r.0.is_finite()) else {
+            let Some((cost, node)) = planner.cheapest_cell(&f, &costs).filter(|r| r.0.is_finite()) else {
                 continue;
             };
             if self.given_up(&planner.waypoint_of(node)) {

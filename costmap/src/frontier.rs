@@ -86,6 +86,13 @@ pub fn frontiers(grid: &OccupancyGrid, floor: usize, min_cells: usize) -> Vec<Fr
 }
 
 impl FloorPlanner {
+    /// The cell of frontier `f` cheapest by `costs` (over the whole graph),
+    /// with its cost and its graph node.
+    pub(crate) fn cheapest_cell(&self, f: &Frontier, costs: &[f64]) -> Option<(f64, usize)> {
+        let offset = self.floor_offset(f.floor);
+        f.indices.iter().map(|&i| (costs[offset + i], offset + i)).min_by(|a, b| a.0.total_cmp(&b.0))
+    }
+
     /// Every floor's frontiers with at least `min_cells` cells.
     pub fn frontiers(&self, min_cells: usize) -> Vec<Frontier> {
         (0..self.floor_count()).filter_map(|f| self.grid(f).map(|g| frontiers(g, f, min_cells))).flatten().collect()
@@ -104,9 +111,7 @@ impl FloorPlanner {
             }
         };
         for f in self.frontiers(min_cells) {
-            let offset = self.floor_offset(f.floor);
-            let reach = f.indices.iter().map(|&i| (costs[offset + i], offset + i)).min_by(|a, b| a.0.total_cmp(&b.0));
-            if let Some((cost, node)) = reach {
+            if let Some((cost, node)) = self.cheapest_cell(&f, &costs) {
                 consider(cost, node, FrontierTarget::Cells(f), None);
             }
         }

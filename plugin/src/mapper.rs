@@ -340,13 +340,7 @@ impl StairwayMapper {
 
     /// Whether `xy` lies over a modelled flight, between its foot and its head.
     fn on_a_flight(&self, xy: [f64; 2]) -> bool {
-        self.tracker.stairways().iter().any(|m| {
-            let (c, s) = (m.yaw_rad.cos(), m.yaw_rad.sin());
-            let (dx, dy) = (xy[0] - m.bottom_m[0], xy[1] - m.bottom_m[1]);
-            let run = (m.top_m[0] - m.bottom_m[0]) * c + (m.top_m[1] - m.bottom_m[1]) * s;
-            let (along, across) = (dx * c + dy * s, -dx * s + dy * c);
-            along > 0.0 && along < run && across.abs() <= m.size_m.width / 2.0
-        })
+        self.tracker.stairways().into_iter().any(|m| Portal::from_model(m, None, None).covers(xy))
     }
 
     /// Records where the camera stood, once per `stood_radius_m` moved.

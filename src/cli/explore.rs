@@ -8,7 +8,7 @@ use stairway::explore::{explore, ExploreSetup, Policy};
 use stairway_costmap::{RobotProfile, Waypoint};
 use stairway_sim::building::SurveyedMap;
 
-use super::flags::load_building;
+use super::flags::{load_building, progress_bar_with};
 
 /// Arguments of `stairway explore`.
 #[derive(clap::Args)]
@@ -59,14 +59,8 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     if args.no_drift {
         setup.odometry = stairway_sim::odometry::OdometryConfig::perfect();
     }
-    let bar = (!args.json).then(|| {
-        let bar = indicatif::ProgressBar::new(args.max_time.ceil() as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} s simulated, {msg}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        bar
-    });
+    let bar = (!args.json)
+        .then(|| progress_bar_with(args.max_time.ceil() as usize, "{bar:30} {pos}/{len} s simulated, {msg}"));
     let run = explore(&building, &setup, &mut |t, fraction| {
         if let Some(bar) = &bar {
             bar.set_position(t as u64);

@@ -60,11 +60,13 @@ pub fn mapper_config(path: Option<&Path>) -> Result<MapperConfig> {
 
 /// A progress bar of `len` frames.
 pub fn progress_bar(len: usize) -> ProgressBar {
+    progress_bar_with(len, "{bar:40} {pos}/{len} frames {per_sec} eta {eta}")
+}
+
+/// A progress bar of `len` steps, drawn by `indicatif`'s `template`.
+pub fn progress_bar_with(len: usize, template: &str) -> ProgressBar {
     let bar = ProgressBar::new(len as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} frames {per_sec} eta {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    bar.set_style(ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar()));
     bar
 }
 

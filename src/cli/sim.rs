@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use stairway::output::sim_recording as record;
 use stairway_sim::building::Building;
 use stairway_sim::{SimConfig, Simulation};
@@ -110,11 +110,7 @@ fn simulate(building: &Building, config: SimConfig, out: &Path) -> Result<()> {
         sim.truth().len(),
         out.display()
     );
-    let bar = ProgressBar::new(sim.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} frames {per_sec} eta {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    let bar = super::flags::progress_bar(sim.len());
     let started = Instant::now();
     let summary = record::write_recording(&sim, building, out, &mut |done, _| bar.set_position(done as u64))?;
     bar.finish_and_clear();

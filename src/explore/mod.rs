@@ -191,7 +191,7 @@ impl Driver<'_> {
         }
     }
 
-    /// One control step: moves, then feeds a frame when one is due.
+    /// One control step: moves, then feeds the frame the camera sees.
     fn step(&mut self, forward_m: f64, turn_rad: f64, rise_m: f64, pitch_rad: f64) {
         let dt = 1.0 / self.setup.frame_rate_hz;
         self.robot.step(forward_m, turn_rad, rise_m, pitch_rad, dt);

@@ -18,10 +18,7 @@ const SAME_FLOOR_M: f64 = 0.25;
 /// What the loop knows that the robot does not.
 pub(crate) struct World {
     renderer: Renderer,
-    names: Vec<String>,
-    floors_z: Vec<f64>,
     free: Vec<FreeSpace>,
-    flights: Vec<StairTruth>,
     survey: SurveyedMap,
     reachable: Vec<Vec<bool>>,
 }
@@ -67,15 +64,7 @@ impl World {
         let mut planner =
             FloorPlanner::new(survey.floors.clone(), survey.portals.clone(), robot.clone(), VerdictConfig::default())?;
         let reachable = planner.reachable(start)?;
-        Ok(Self {
-            renderer: Renderer::new(&solids),
-            names: building.floors.iter().map(|f| f.name.clone()).collect(),
-            floors_z: building.floors.iter().map(|f| f.elevation_m).collect(),
-            free,
-            flights: survey.truth.clone(),
-            survey,
-            reachable,
-        })
+        Ok(Self { renderer: Renderer::new(&solids), free, survey, reachable })
     }
 
     /// The renderer of the building.
@@ -85,17 +74,17 @@ impl World {
 
     /// Elevation of floor `i` \[m\].
     pub(crate) fn floor_z(&self, i: usize) -> f64 {
-        self.floors_z[i]
+        self.survey.floors[i].elevation_m
     }
 
     /// The floors' names, lowest first.
     pub(crate) fn names(&self) -> &[String] {
-        &self.names
+        &self.survey.floor_names
     }
 
     /// The building's floor at elevation `z`, if one is there.
     pub(crate) fn floor_at(&self, z: f64) -> Option<usize> {
-        self.floors_z.iter().position(|f| (f - z).abs() < SAME_FLOOR_M)
+        self.survey.floors.iter().position(|f| (f.elevation_m - z).abs() < SAME_FLOOR_M)
     }
 
     /// Whether the robot may truly stand at `xy` on floor `floor`.
@@ -105,7 +94,7 @@ impl World {
 
     /// The true flights.
     pub(crate) fn flights(&self) -> &[StairTruth] {
-        &self.flights
+        &self.survey.truth
     }
 
     /// Per building floor: the area of it the robot could reach that the
