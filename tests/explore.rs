@@ -28,6 +28,8 @@ fn spot_climbs_to_the_upper_floor_and_the_flat_policy_stays_below() {
         assert!(s.used_by.is_empty(), "{s:?}");
     }
     assert!(r.sim_time_s <= setup.max_time_s + 10.0 && r.robots[0].distance_m > 20.0, "{:?}", r.robots);
+    // Its frames were aligned to the walls it mapped, and its belief stayed near the truth.
+    assert!(r.robots[0].alignments > 0 && r.robots[0].pose_error_m < 0.5, "{:?}", r.robots);
 
     let flat = ExploreSetup { policy: Policy::Flat, ..setup };
     let r = explore(b, &flat, &mut |_, _| {}).unwrap().report;

@@ -18,7 +18,7 @@
 //! got there) is given up.
 
 use serde::{Deserialize, Serialize};
-use stairway_plugin::Portal;
+use stairway_plugin::{CellIndex, Portal};
 
 use crate::graph::{FloorPlanner, Plan, PlanError, Waypoint};
 
@@ -215,6 +215,88 @@ impl FloorPlanner {
         let cm = self.costmap(w.floor)?;
         let i = crate::graph::nearest_passable(cm, w.xy_m, within_m, |_| true)?;
         Some(Waypoint { floor: w.floor, xy_m: cm.geometry.center_of(cm.geometry.cell_at(i)) })
+    }
+
+    /// The tour of a robot given the building's true maps (this planner's
+    /// grids): standing points from which every cell it can reach lies
+    /// within `view_radius_m` (greedy set cover, to 98 % of the cells),
+    /// visited nearest first by travel cost over every floor. Walls are not
+    /// in the way of the view: the tour is a bound, not a plan of what a
+    /// camera would see.
+    pub fn view_tour(&mut self, from: Waypoint, view_radius_m: f64) -> Result<Vec<Waypoint>, PlanError> {
+        const COVER: f64 = 0.98;
+        let reachable = self.reachable(from)?;
+        // Cells counted on a lattice of 2 cells, candidate standing points every half radius; what
+        // each candidate sees, as indices into the counted cells.
+        let mut targets = 0;
+        let mut candidates: Vec<(Waypoint, Vec<usize>)> = Vec::new();
+        for (f, reach) in reachable.iter().enumerate() {
+            let Some(g) = self.grid(f).map(|g| g.geometry) else {
+                continue;
+            };
+            let counted = |c: CellIndex| c.col % 2 == 0 && c.row % 2 == 0 && reach[g.index(c)];
+            let mut index = vec![usize::MAX; g.len()];
+            for (i, slot) in index.iter_mut().enumerate() {
+                if counted(g.cell_at(i)) {
+                    *slot = targets;
+                    targets += 1;
+                }
+            }
+            let every = ((view_radius_m / 2.0 / g.resolution_m).round() as usize).max(1);
+            let reach_cells = (view_radius_m / g.resolution_m).floor() as isize;
+            for i in (0..g.len()).filter(|&i| reach[i]) {
+                let c = g.cell_at(i);
+                if c.col % every != 0 || c.row % every != 0 {
+                    continue;
+                }
+                let mut seen = Vec::new();
+                for dr in -reach_cells..=reach_cells {
+                    for dc in -reach_cells..=reach_cells {
+                        let (col, row) = (c.col as isize + dc, c.row as isize + dr);
+                        let inside = col >= 0 && row >= 0 && (col as usize) < g.cols && (row as usize) < g.rows;
+                        if inside && dr * dr + dc * dc <= reach_cells * reach_cells {
+                            let t = index[row as usize * g.cols + col as usize];
+                            if t != usize::MAX {
+                                seen.push(t);
+                            }
+                        }
+                    }
+                }
+                candidates.push((Waypoint { floor: f, xy_m: g.center_of(c) }, seen));
+            }
+        }
+        let mut covered = vec![false; targets];
+        let mut left = targets;
+        let mut views: Vec<Waypoint> = Vec::new();
+        while (left as f64) > (1.0 - COVER) * targets as f64 {
+            let gain = |seen: &[usize]| seen.iter().filter(|&&t| !covered[t]).count();
+            let Some((k, n)) = candidates.iter().map(|c| gain(&c.1)).enumerate().max_by_key(|(_, n)| *n) else {
+                break;
+            };
+            if n == 0 {
+                break;
+            }
+            for &t in &candidates[k].1 {
+                if !covered[t] {
+                    covered[t] = true;
+                    left -= 1;
+                }
+            }
+            views.push(candidates[k].0);
+        }
+        // Nearest first, by the cost of getting there from where the last one left the robot.
+        let mut tour = Vec::with_capacity(views.len());
+        let mut at = from;
+        while !views.is_empty() {
+            let s = self.node_of("tour", at)?;
+            let costs = self.costs_from(s);
+            let cost = |w: &Waypoint| self.node_of("tour", *w).map_or(f64::INFINITY, |n| costs[n]);
+            let (k, _) =
+                views.iter().map(cost).enumerate().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((0, f64::INFINITY));
+            at = views.swap_remove(k);
+            tour.push(at);
+        }
+        Ok(tour)
     }
 
     /// Per floor, per cell: whether the robot can get there from `from`

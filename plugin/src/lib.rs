@@ -36,7 +36,8 @@ pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Err
 }
 
 pub use map::{
-    CellIndex, ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
+    AlignConfig, CellIndex, Correction, ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid,
+    OctreeConfig, OctreeMap, Portal, WallField, WallScan,
 };
 pub use mapper::{detect_frame, FrameOutcome, MapperConfig, MapperError, MapperSnapshot, StairwayMapper};
 pub use model::{

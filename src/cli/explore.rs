@@ -33,6 +33,9 @@ pub struct ExploreArgs {
     /// Odometry without drift (the pose a localiser would give): a baseline for the drift's cost.
     #[arg(long)]
     no_drift: bool,
+    /// Feed the odometry's poses as they are, without aligning frames to the walls mapped.
+    #[arg(long)]
+    no_align: bool,
     /// Folder for `report.json`.
     #[arg(long, default_value = "out/explore")]
     out: PathBuf,
@@ -56,6 +59,9 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         policy: args.policy,
         ..ExploreSetup::new(robot, start)
     };
+    if args.no_align {
+        setup.align = None;
+    }
     if args.no_drift {
         setup.odometry = stairway_sim::odometry::OdometryConfig::perfect();
     }
@@ -80,8 +86,14 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     }
     let r = &run.report;
     println!(
-        "{} ({:?}): {:.0} s simulated in {:.1} s, {:.1} m driven",
-        r.robots[0].robot, r.policy, r.sim_time_s, r.wall_time_s, r.robots[0].distance_m
+        "{} ({:?}): {:.0} s simulated in {:.1} s, {:.1} m driven, ended {:.2} m from where it believed ({} alignments)",
+        r.robots[0].robot,
+        r.policy,
+        r.sim_time_s,
+        r.wall_time_s,
+        r.robots[0].distance_m,
+        r.robots[0].pose_error_m,
+        r.robots[0].alignments
     );
     for f in &r.floors {
         let visit = f.first_visit_s.map_or("never visited".to_owned(), |t| format!("first visited at {t:.0} s"));

@@ -1,4 +1,4 @@
-//! Driving a plan: pure pursuit on the floor, in the frame the odometry
+//! Driving a plan: pure pursuit on the floor, in the frame the robot
 //! believes, and the ride up or down a stairway's true flight.
 
 use stairway_costmap::{ExploreGoal, FloorPlanner};
@@ -39,7 +39,7 @@ impl Driver<'_> {
         let floor = first.floor;
         let mut i = 0;
         while self.robot.time_s() < deadline {
-            let o = self.robot.odom();
+            let o = self.pose();
             let dist = |k: usize| (path[k].xy_m[0] - o.x).hypot(path[k].xy_m[1] - o.y);
             while i + 1 < path.len() && path[i + 1].floor == floor && dist(i) < LOOKAHEAD_M {
                 i += 1;
@@ -74,7 +74,7 @@ impl Driver<'_> {
     /// One control step towards `xy`: turn, and drive while roughly facing it.
     fn drive_towards(&mut self, xy: [f64; 2]) {
         let dt = 1.0 / self.setup.frame_rate_hz;
-        let o = self.robot.odom();
+        let o = self.pose();
         let error = wrap((xy[1] - o.y).atan2(xy[0] - o.x) - o.yaw);
         let max_turn = self.setup.robot.turn_rate_deg_s.to_radians() * dt;
         let turn = error.clamp(-max_turn, max_turn);

@@ -18,10 +18,11 @@ mod world;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
+use nalgebra::Isometry3;
 use stairway_costmap::{
     ExploreConfig, ExploreGoal, ExploreTarget, Explorer, FloorPlanner, RobotProfile, VerdictConfig, Waypoint,
 };
-use stairway_plugin::{MapperConfig, OccupancyGrid, PinholeCamera, StairwayMapper};
+use stairway_plugin::{AlignConfig, MapperConfig, OccupancyGrid, PinholeCamera, StairwayMapper, WallField, WallScan};
 use stairway_sim::building::Building;
 use stairway_sim::noise::NoiseConfig;
 use stairway_sim::odometry::OdometryConfig;
@@ -35,6 +36,11 @@ use world::World;
 /// a flight's foot, ridden to, lies in the flight's cells.
 const STANDING_SEARCH_M: f64 = 1.0;
 
+/// The oracle's tour stops see the floor this far around them \[m\]: the
+/// Kinect's floor, from where the lowest image row meets it (1.1 m for a
+/// camera 0.45 m up) to where its readings grow coarse.
+const ORACLE_VIEW_M: f64 = 2.5;
+
 /// How the robot chooses where to go.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -43,6 +49,9 @@ pub enum Policy {
     Explore,
     /// A 2D frontier explorer: stairs are obstacles, it stays on its start floor.
     Flat,
+    /// The same robot given the building's true maps: it drives a tour of
+    /// standing points that see every floor it can reach, a bound on the time.
+    Oracle,
 }
 
 /// One exploration run.
@@ -68,6 +77,11 @@ pub struct ExploreSetup {
     pub replan_s: f64,
     /// The odometry's errors. Default: the recordings' drift.
     pub odometry: OdometryConfig,
+    /// How frames are aligned to the floor's walls to correct the odometry's
+    /// drift; `None` feeds the odometry's poses as they are. Default: on.
+    pub align: Option<AlignConfig>,
+    /// Every n-th frame fed is aligned. Default `5` (2 Hz).
+    pub align_every: usize,
 }
 
 impl ExploreSetup {
@@ -84,6 +98,8 @@ impl ExploreSetup {
             frame_rate_hz: 10.0,
             replan_s: 3.0,
             odometry: OdometryConfig::default(),
+            align: Some(AlignConfig::default()),
+            align_every: 5,
         }
     }
 }
@@ -111,6 +127,13 @@ struct Driver<'a> {
     first_visit_s: Vec<Option<f64>>,
     last_visit_s: Vec<Option<f64>>,
     stuck: bool,
+    /// The running correction of the odometry (`map_from_odom`), from the alignments.
+    correction: Isometry3<f64>,
+    /// The walls of the floor the robot was on at the last plan, and that floor's level.
+    walls: Option<(f64, WallField)>,
+    frames: usize,
+    /// Alignments applied.
+    aligned: usize,
 }
 
 /// Explores `building` as `setup` says; `progress` gets the simulated
@@ -121,6 +144,15 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
     if !(setup.frame_rate_hz > 0.0 && setup.replan_s > 0.0 && setup.max_time_s >= 0.0) {
         bail!("frame rate, replanning period and time limit must be positive");
     }
+    // The oracle, given the true maps, knows where it is on them: no drift, nothing to align.
+    let knowing;
+    let setup = if setup.policy == Policy::Oracle {
+        let odometry = OdometryConfig { initial_error_m: 0.0, initial_error_deg: 0.0, ..OdometryConfig::perfect() };
+        knowing = ExploreSetup { odometry, align: None, ..setup.clone() };
+        &knowing
+    } else {
+        setup
+    };
     let z = world.floor_z(setup.start.floor);
     let start = BasePose { x: setup.start.xy_m[0], y: setup.start.xy_m[1], z, yaw: setup.start_yaw_rad };
     let mut driver = Driver {
@@ -135,24 +167,32 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
         first_visit_s: vec![None; building.floors.len()],
         last_visit_s: vec![None; building.floors.len()],
         stuck: false,
+        correction: Isometry3::identity(),
+        walls: None,
+        frames: 0,
+        aligned: 0,
     };
+    if let Some(a) = &setup.align {
+        a.validate().map_err(|e| anyhow::anyhow!("align: {e}"))?;
+    }
     driver.visit();
     // A look around before the first plan: the camera sees nothing behind it.
     driver.turn_by(std::f64::consts::TAU);
-    let mut looked_around_at = Some(driver.robot.odom());
+    let mut looked_around_at = Some(driver.pose());
     let mut explorer = Explorer::new(setup.explore.clone());
-    while driver.robot.time_s() < setup.max_time_s {
+    if setup.policy == Policy::Oracle {
+        driver.tour(progress)?;
+    }
+    while setup.policy != Policy::Oracle && driver.robot.time_s() < setup.max_time_s {
         let grids = driver.mapper.floor_grids();
         progress(driver.robot.time_s(), explored_fraction(&world, &grids));
         let Some((goal, mut planner)) = driver.choose(&mut explorer, grids)? else {
             // Nothing from here: on a floor just arrived at, or boxed in by what it has not
             // seen yet. One look around where it stands, then it stops if still nothing.
-            if looked_around_at
-                .is_some_and(|p: BasePose| (p.x - driver.robot.odom().x).hypot(p.y - driver.robot.odom().y) < 0.5)
-            {
+            if looked_around_at.is_some_and(|p: BasePose| (p.x - driver.pose().x).hypot(p.y - driver.pose().y) < 0.5) {
                 break;
             }
-            looked_around_at = Some(driver.robot.odom());
+            looked_around_at = Some(driver.pose());
             driver.turn_by(std::f64::consts::TAU);
             continue;
         };
@@ -191,14 +231,40 @@ impl Driver<'_> {
         }
     }
 
-    /// One control step: moves, then feeds the frame the camera sees.
+    /// Where the robot believes it is: its odometry, corrected.
+    fn pose(&self) -> BasePose {
+        let o = self.robot.odom();
+        let p = self.correction * nalgebra::Point3::new(o.x, o.y, o.z);
+        let turn = self.correction.rotation.euler_angles().2;
+        BasePose { x: p.x, y: p.y, z: o.z, yaw: wrap(o.yaw + turn) }
+    }
+
+    /// One control step: moves, then feeds the frame the camera sees,
+    /// aligned to the floor's walls every `align_every` frames on a floor.
     fn step(&mut self, forward_m: f64, turn_rad: f64, rise_m: f64, pitch_rad: f64) {
         let dt = 1.0 / self.setup.frame_rate_hz;
         self.robot.step(forward_m, turn_rad, rise_m, pitch_rad, dt);
         let depth = self.robot.render(self.world.renderer(), &self.camera, &self.noise);
+        self.frames += 1;
+        let on_floor = rise_m == 0.0 && pitch_rad == 0.0;
+        if let (Some(config), Some((level, walls))) = (&self.setup.align, &self.walls) {
+            let due = self.frames % self.setup.align_every.max(1) == 0;
+            if due && on_floor && (self.robot.odom().z - level).abs() < 0.15 {
+                let scan = WallScan::of_frame(&depth, &self.camera, &self.camera_pose(), *level, config);
+                if let Some(fix) = walls.align(&scan, config) {
+                    self.correction = fix.isometry() * self.correction;
+                    self.aligned += 1;
+                }
+            }
+        }
         // A frame the mapper refuses (all dropouts, say) is skipped, as `stairway run` skips it.
-        let _ = self.mapper.feed(&depth, &self.camera, &self.robot.camera_odom());
+        let _ = self.mapper.feed(&depth, &self.camera, &self.camera_pose());
         self.visit();
+    }
+
+    /// The camera pose the robot believes: odometry, corrected.
+    fn camera_pose(&self) -> Isometry3<f64> {
+        self.correction * self.robot.camera_odom()
     }
 
     /// Turns on the spot by `angle` at the profile's turn rate, frames running.
@@ -210,11 +276,50 @@ impl Driver<'_> {
         }
     }
 
-    /// Turns to face `xy` (in the map frame the odometry believes).
+    /// Turns to face `xy` (in the map frame the robot believes).
     fn look_at(&mut self, xy: [f64; 2]) {
-        let o = self.robot.odom();
+        let o = self.pose();
         let want = (xy[1] - o.y).atan2(xy[0] - o.x);
         self.turn_by(wrap(want - o.yaw));
+    }
+
+    /// The oracle's run: the tour of the true maps, each leg planned on
+    /// them from where the robot believes it is, a look around at each stop.
+    fn tour(&mut self, progress: &mut dyn FnMut(f64, f64)) -> Result<()> {
+        let (truth, robot) = (self.world.truth_maps(), self.setup.robot.clone());
+        let mut planner =
+            FloorPlanner::new(truth.floors.clone(), truth.portals.clone(), robot, VerdictConfig::default())?;
+        let stops = planner.view_tour(self.setup.start, ORACLE_VIEW_M)?;
+        for stop in stops {
+            let mut misses = 0;
+            while self.robot.time_s() < self.setup.max_time_s && misses < 2 {
+                let o = self.pose();
+                let here = Waypoint { floor: self.world.floor_at(o.z).unwrap_or(stop.floor), xy_m: [o.x, o.y] };
+                let Some(plan) =
+                    planner.nearest_standing(here, STANDING_SEARCH_M).and_then(|h| planner.plan(h, stop).ok())
+                else {
+                    break;
+                };
+                let target = ExploreTarget::Frontier { length_m: 0.0 };
+                let goal = ExploreGoal { target, goal: stop, look_at_m: stop.xy_m, utility: 0.0, plan };
+                if self.follow(&goal, &mut planner) {
+                    self.turn_by(std::f64::consts::TAU);
+                    break;
+                }
+                misses += usize::from(self.stuck);
+            }
+            let grids = self.mapper.floor_grids();
+            if let Some(grid) = grids.get(nearest(&self.mapper.floors(), self.pose().z)) {
+                if let Some(config) = &self.setup.align {
+                    self.walls = Some((grid.elevation_m, WallField::new(grid, config.sigma_m)));
+                }
+            }
+            progress(self.robot.time_s(), explored_fraction(self.world, &grids));
+            if self.robot.time_s() >= self.setup.max_time_s {
+                break;
+            }
+        }
+        Ok(())
     }
 
     /// The planner on the maps made so far, and the explorer's goal on it.
@@ -227,13 +332,16 @@ impl Driver<'_> {
             bail!("nothing mapped after the first look around: is the start inside a wall?");
         }
         let portals = match self.setup.policy {
-            Policy::Explore => self.mapper.portals(),
+            Policy::Explore | Policy::Oracle => self.mapper.portals(),
             Policy::Flat => Vec::new(),
         };
         let floors = self.mapper.floors();
-        let mut planner = FloorPlanner::new(grids, portals, self.setup.robot.clone(), VerdictConfig::default())?;
-        let o = self.robot.odom();
+        let o = self.pose();
         let floor = nearest(&floors, o.z);
+        if let (Some(config), Some(grid)) = (&self.setup.align, grids.get(floor)) {
+            self.walls = Some((grid.elevation_m, WallField::new(grid, config.sigma_m)));
+        }
+        let mut planner = FloorPlanner::new(grids, portals, self.setup.robot.clone(), VerdictConfig::default())?;
         let from = Waypoint { floor, xy_m: [o.x, o.y] };
         // Its own cell may read as a flight's or an inflated one: start from the nearest to stand on.
         let Some(from) = planner.nearest_standing(from, STANDING_SEARCH_M) else {

@@ -36,6 +36,10 @@ pub struct RobotSummary {
     pub distance_m: f64,
     /// The building floors its maps hold.
     pub floors_known: Vec<String>,
+    /// How far its believed position ended from the true one \[m\].
+    pub pose_error_m: f64,
+    /// Frames whose alignment to the walls corrected its odometry.
+    pub alignments: usize,
 }
 
 /// One floor of the building.
@@ -128,6 +132,11 @@ impl Driver<'_> {
                 robot: self.setup.robot.name.clone(),
                 distance_m: self.robot.distance_m(),
                 floors_known,
+                pose_error_m: {
+                    let (t, b) = (self.robot.truth(), self.pose());
+                    (t.x - b.x).hypot(t.y - b.y)
+                },
+                alignments: self.aligned,
             }],
             sim_time_s: self.robot.time_s(),
             wall_time_s,

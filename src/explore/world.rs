@@ -67,6 +67,11 @@ impl World {
         Ok(Self { renderer: Renderer::new(&solids), free, survey, reachable })
     }
 
+    /// The building's true floor grids and portals.
+    pub(crate) fn truth_maps(&self) -> &SurveyedMap {
+        &self.survey
+    }
+
     /// The renderer of the building.
     pub(crate) fn renderer(&self) -> &Renderer {
         &self.renderer

@@ -186,3 +186,39 @@ fn frontiers_and_an_unexplored_floor_compete_by_cost() {
     assert!((up.cost - (up.plan.cost + climb)).abs() < 1e-9);
     assert_eq!(up.stairway.map(|s| s.portal), Some(0));
 }
+
+#[test]
+fn the_view_tour_sees_every_reachable_cell_of_both_floors_and_none_beyond() {
+    // Two 10 x 5 m floors joined by a flight; on the lower one a wall with no gap cuts off a
+    // room at x > 8 m, which no tour can reach.
+    let mut low = vec![Occupancy::Free; 200];
+    for row in 0..10 {
+        low[row * 20 + 15] = Occupancy::Occupied;
+    }
+    let grids = vec![floor(20, 10, 0.0, low), floor(20, 10, 3.0, vec![Occupancy::Free; 200])];
+    let p = portal(0, 1, [2.0, 2.5], [6.0, 2.5], 0.15);
+    let mut planner = FloorPlanner::new(grids, vec![p], robot(0.2, true), VerdictConfig::default()).unwrap();
+    let start = Waypoint { floor: 0, xy_m: [1.0, 1.0] };
+    let radius = 2.0;
+    let tour = planner.view_tour(start, radius).unwrap();
+    let reachable = planner.reachable(start).unwrap();
+    assert!(tour.iter().any(|w| w.floor == 1) && tour.iter().any(|w| w.floor == 0), "{tour:?}");
+    for (f, reach) in reachable.iter().enumerate() {
+        let g = planner.grid(f).unwrap().geometry;
+        let cells: Vec<[f64; 2]> = (0..g.len()).filter(|&i| reach[i]).map(|i| g.center_of(g.cell_at(i))).collect();
+        let seen = cells
+            .iter()
+            .filter(|c| tour.iter().any(|w| w.floor == f && (w.xy_m[0] - c[0]).hypot(w.xy_m[1] - c[1]) <= radius))
+            .count();
+        assert!(seen as f64 >= 0.95 * cells.len() as f64, "floor {f}: {seen} of {}", cells.len());
+    }
+    // Every stop is a reachable cell; none lies past the wall.
+    for w in &tour {
+        let g = planner.grid(w.floor).unwrap().geometry;
+        assert!(reachable[w.floor][g.index(g.cell_of(w.xy_m).unwrap())], "{w:?}");
+        assert!(w.floor == 1 || w.xy_m[0] < 7.5, "{w:?}");
+    }
+    // Nearest first: the lower floor is finished before the climb, the upper one after it.
+    let climbs = tour.windows(2).filter(|p| p[0].floor != p[1].floor).count();
+    assert_eq!(climbs, 1, "{tour:?}");
+}

@@ -1,11 +1,13 @@
 //! The maps a stairway is anchored in: 2D occupancy grids per floor, and
 //! the portals that join floors through stairways.
 
+pub mod align;
 pub mod elevation;
 mod grid;
 pub mod octree;
 mod portal;
 
+pub use align::{AlignConfig, Correction, WallField, WallScan};
 pub use elevation::{ElevationConfig, ElevationMap};
 pub use grid::{CellIndex, GridGeometry, Occupancy, OccupancyGrid};
 pub use octree::{OctreeConfig, OctreeMap};
