@@ -6,7 +6,7 @@ use std::path::Path;
 use stairway::explore::{explore, ExploreSetup, Policy};
 use stairway_sim::building::{self, SurveyedMap};
 
-use crate::common::{office, robot};
+use crate::common::{file_in, office, robot, stairway_ok};
 
 #[test]
 fn spot_climbs_to_the_upper_floor_and_the_flat_policy_stays_below() {
@@ -47,4 +47,31 @@ fn a_start_inside_a_wall_or_on_no_floor_is_an_error_naming_it() {
     let none = stairway_costmap::Waypoint { floor: 7, xy_m: [10.0, 4.0] };
     let err = explore(&b, &ExploreSetup::new(robot("spot"), none), &mut |_, _| {}).err().expect("an error");
     assert!(err.to_string().contains("floor 7 does not exist"), "{err}");
+}
+
+#[test]
+fn the_oracle_cli_writes_its_report_coverage_and_floor_maps() {
+    // Forty simulated seconds of the oracle's tour: the true maps, the true pose, the same
+    // camera and pipeline scoring what it saw.
+    let out = file_in("explore-oracle", "report.json").parent().unwrap().to_path_buf();
+    let dir = out.to_str().unwrap();
+    let args = ["explore", "maps/two-floor-office", "--robot", "maps/robots/spot.toml", "--policy", "oracle"];
+    let json = stairway_ok(&[&args[..], &["--max-time", "40", "--out", dir, "--json"]].concat());
+    let r: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(r["policy"], "oracle");
+    assert!(r["robots"][0]["pose_error_m"].as_f64().unwrap() < 1e-6, "the oracle knows where it is");
+    let ground = r["floors"][0]["explored_m2"].as_f64().unwrap();
+    assert!(ground > 20.0 && r["floors"][1]["first_visit_s"].is_null(), "{}", r["floors"]);
+    let csv = std::fs::read_to_string(out.join("coverage.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("sim_time_s,ground_m2,upper_m2"));
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    // One row per stop; the last leg and look around may run past the limit.
+    assert!(rows.len() >= 2 && rows.iter().all(|r| r.len() == 3 && r[0] <= 60.0), "{csv}");
+    assert!(rows.windows(2).all(|w| w[0][0] < w[1][0]), "{csv}");
+    let chart = image::open(out.join("coverage.png")).unwrap();
+    assert_eq!((chart.width(), chart.height()), (720, 360));
+    let floor = image::open(out.join("floor_0.png")).unwrap().to_rgb8();
+    // The path is drawn, in the plan colour, on the ground floor's map.
+    assert!(floor.pixels().filter(|p| p.0 == [40, 90, 230]).count() > 50);
 }

@@ -80,6 +80,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let json = serde_json::to_string_pretty(&run.report)?;
     let path = args.out.join("report.json");
     std::fs::write(&path, &json).with_context(|| format!("{}: cannot write", path.display()))?;
+    let pictures = write_pictures(&run, &survey, &setup.robot, &args.out)?;
     if args.json {
         println!("{json}");
         return Ok(());
@@ -116,8 +117,73 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
             if refused.is_empty() { String::new() } else { format!(", refused: {refused}") }
         );
     }
-    println!("report: {}", path.display());
+    println!("report: {}; coverage: {}", path.display(), pictures.join(", "));
     Ok(())
+}
+
+/// Floor colours of the coverage chart, lowest floor first.
+const FLOOR_COLOURS: [[u8; 3]; 5] = [[40, 90, 230], [230, 120, 30], [40, 160, 70], [150, 60, 180], [200, 40, 60]];
+
+/// `coverage.png` and `coverage.csv` (explored area over simulated time, per
+/// floor), and each mapped floor's costmap with the robot's true path
+/// (`floor_N.png`); returns what it wrote.
+fn write_pictures(
+    run: &stairway::explore::ExploreRun,
+    survey: &SurveyedMap,
+    robot: &RobotProfile,
+    out: &std::path::Path,
+) -> Result<Vec<String>> {
+    let floors = survey.floor_names.len();
+    let most = run.coverage.iter().flat_map(|(_, a)| a.iter().copied()).fold(1.0_f64, f64::max);
+    let series: Vec<_> = (0..floors)
+        .map(|f| {
+            let points = run.coverage.iter().map(|(t, a)| [*t, a.get(f).copied().unwrap_or(0.0)]).collect();
+            (points, image::Rgb(FLOOR_COLOURS[f % FLOOR_COLOURS.len()]))
+        })
+        .collect();
+    let end = run.report.sim_time_s.max(1.0);
+    let chart = out.join("coverage.png");
+    stairway::output::draw::curves(&series, end, 60.0, most * 1.05)
+        .save(&chart)
+        .with_context(|| format!("{}: cannot write", chart.display()))?;
+    let mut csv =
+        format!("sim_time_s,{}\n", survey.floor_names.iter().map(|n| format!("{n}_m2")).collect::<Vec<_>>().join(","));
+    for (t, a) in &run.coverage {
+        let cells: Vec<String> = a.iter().map(|v| format!("{v:.2}")).collect();
+        csv.push_str(&format!("{t:.1},{}\n", cells.join(",")));
+    }
+    let table = out.join("coverage.csv");
+    std::fs::write(&table, csv).with_context(|| format!("{}: cannot write", table.display()))?;
+    // The true path on the pipeline's floors: a building floor is the mapped one at its elevation.
+    let levels = run.mapper.floors();
+    let on_map = |f: usize| {
+        let z = survey.floors.get(f)?.elevation_m;
+        levels.iter().position(|l| (l - z).abs() < 0.25)
+    };
+    let path: Vec<Waypoint> =
+        run.path.iter().filter_map(|w| on_map(w.floor).map(|floor| Waypoint { floor, xy_m: w.xy_m })).collect();
+    let grids = run.mapper.floor_grids();
+    let mut written = vec![chart.display().to_string(), table.display().to_string()];
+    if !grids.is_empty() {
+        let planner = stairway_costmap::FloorPlanner::new(
+            grids,
+            run.mapper.portals(),
+            robot.clone(),
+            stairway_costmap::VerdictConfig::default(),
+        )?;
+        let route = stairway_costmap::Plan {
+            reachable: true,
+            length_m: run.report.robots.first().map_or(0.0, |r| r.distance_m),
+            cost: 0.0,
+            path,
+            stairways: Vec::new(),
+            reasons: Vec::new(),
+            expanded: 0,
+        };
+        written
+            .extend(stairway::output::floors::save_floors(&planner, Some(&route), out, |f| format!("floor_{f}.png"))?);
+    }
+    Ok(written)
 }
 
 /// A place name, or `X,Y,FLOOR`.

@@ -112,6 +112,9 @@ pub struct ExploreRun {
     pub mapper: StairwayMapper,
     /// The true path, per control step: floor index and position.
     pub path: Vec<Waypoint>,
+    /// At each plan: the simulated time \[s\] and, per building floor, the
+    /// reachable area the maps know as free \[m^2\].
+    pub coverage: Vec<(f64, Vec<f64>)>,
 }
 
 /// The live state of one run.
@@ -134,6 +137,7 @@ struct Driver<'a> {
     frames: usize,
     /// Alignments applied.
     aligned: usize,
+    coverage: Vec<(f64, Vec<f64>)>,
 }
 
 /// Explores `building` as `setup` says; `progress` gets the simulated
@@ -171,6 +175,7 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
         walls: None,
         frames: 0,
         aligned: 0,
+        coverage: Vec::new(),
     };
     if let Some(a) = &setup.align {
         a.validate().map_err(|e| anyhow::anyhow!("align: {e}"))?;
@@ -185,7 +190,7 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
     }
     while setup.policy != Policy::Oracle && driver.robot.time_s() < setup.max_time_s {
         let grids = driver.mapper.floor_grids();
-        progress(driver.robot.time_s(), explored_fraction(&world, &grids));
+        driver.log_coverage(&grids, progress);
         let Some((goal, mut planner)) = driver.choose(&mut explorer, grids)? else {
             // Nothing from here: on a floor just arrived at, or boxed in by what it has not
             // seen yet. One look around where it stands, then it stops if still nothing.
@@ -212,7 +217,7 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
     }
     driver.mapper.finish();
     let report = driver.report(wall.elapsed().as_secs_f64());
-    Ok(ExploreRun { report, mapper: driver.mapper, path: driver.path })
+    Ok(ExploreRun { report, mapper: driver.mapper, path: driver.path, coverage: driver.coverage })
 }
 
 /// The camera on a robot of `profile`: its height, level.
@@ -314,7 +319,7 @@ impl Driver<'_> {
                     self.walls = Some((grid.elevation_m, WallField::new(grid, config.sigma_m)));
                 }
             }
-            progress(self.robot.time_s(), explored_fraction(self.world, &grids));
+            self.log_coverage(&grids, progress);
             if self.robot.time_s() >= self.setup.max_time_s {
                 break;
             }
@@ -353,14 +358,13 @@ impl Driver<'_> {
     }
 }
 
-/// The explored fraction of the reachable area, over every floor, on `grids`.
-fn explored_fraction(world: &World, grids: &[OccupancyGrid]) -> f64 {
-    let (explored, reachable) =
-        world.coverage(grids).iter().fold((0.0, 0.0), |(e, r), (explored, reachable)| (e + explored, r + reachable));
-    if reachable > 0.0 {
-        explored / reachable
-    } else {
-        0.0
+impl Driver<'_> {
+    /// Records the coverage of `grids` now, and tells `progress` the explored fraction.
+    fn log_coverage(&mut self, grids: &[OccupancyGrid], progress: &mut dyn FnMut(f64, f64)) {
+        let per_floor = self.world.coverage(grids);
+        let (explored, reachable) = per_floor.iter().fold((0.0, 0.0), |(e, r), (x, y)| (e + x, r + y));
+        self.coverage.push((self.robot.time_s(), per_floor.iter().map(|c| c.0).collect()));
+        progress(self.robot.time_s(), if reachable > 0.0 { explored / reachable } else { 0.0 });
     }
 }
 

@@ -215,3 +215,37 @@ pub fn draw_disc(image: &mut RgbImage, centre: [f32; 2], radius: f32, colour: Rg
         }
     }
 }
+
+/// A chart of curves over `[0, x_max] x [0, y_max]`, with a light grid line every `x_step` and
+/// every tenth of `y_max`: for people, without labels (the numbers are in the report).
+pub fn curves(series: &[(Vec<[f64; 2]>, Rgb<u8>)], x_max: f64, x_step: f64, y_max: f64) -> RgbImage {
+    const W: u32 = 720;
+    const H: u32 = 360;
+    const M: f32 = 12.0;
+    let mut image = RgbImage::from_pixel(W, H, Rgb([255, 255, 255]));
+    let (x_max, y_max) = (x_max.max(1e-9), y_max.max(1e-9));
+    let to_px = |p: [f64; 2]| {
+        let x = M + (p[0] / x_max) as f32 * (W as f32 - 2.0 * M);
+        let y = H as f32 - M - (p[1] / y_max) as f32 * (H as f32 - 2.0 * M);
+        [x, y]
+    };
+    let grid = Rgb([225, 225, 225]);
+    for k in 0..=10 {
+        let y = y_max * f64::from(k) / 10.0;
+        draw_segment(&mut image, to_px([0.0, y]), to_px([x_max, y]), grid);
+    }
+    let mut x = 0.0;
+    while x_step > 0.0 && x <= x_max {
+        draw_segment(&mut image, to_px([x, 0.0]), to_px([x, y_max]), grid);
+        x += x_step;
+    }
+    let axis = Rgb([60, 60, 60]);
+    draw_segment(&mut image, to_px([0.0, 0.0]), to_px([x_max, 0.0]), axis);
+    draw_segment(&mut image, to_px([0.0, 0.0]), to_px([0.0, y_max]), axis);
+    for (points, colour) in series {
+        for pair in points.windows(2) {
+            draw_thick_segment(&mut image, to_px(pair[0]), to_px(pair[1]), *colour, 1);
+        }
+    }
+    image
+}
