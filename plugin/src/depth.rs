@@ -1,5 +1,9 @@
 //! Depth images in metres, with 0 or NaN meaning "no reading".
 
+use nalgebra::{Isometry3, Point3};
+
+use crate::camera::PinholeCamera;
+
 /// Why a depth buffer was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -87,6 +91,23 @@ impl DepthImage {
         }
         let z = self.data[v as usize * self.width as usize + u as usize];
         is_valid(z).then_some(z)
+    }
+
+    /// Every `stride`-th pixel in each direction with a valid reading: its
+    /// depth, and the point it saw placed by `map_from_camera`.
+    pub fn map_points<'a>(
+        &'a self,
+        camera: &'a PinholeCamera,
+        map_from_camera: &'a Isometry3<f64>,
+        stride: u32,
+    ) -> impl Iterator<Item = (f32, Point3<f64>)> + 'a {
+        let s = stride.max(1) as usize;
+        (0..self.height).step_by(s).flat_map(move |v| {
+            (0..self.width).step_by(s).filter_map(move |u| {
+                let z = self.get(u, v)?;
+                Some((z, map_from_camera * camera.back_project(f64::from(u), f64::from(v), f64::from(z))))
+            })
+        })
     }
 
     /// Number of pixels with a valid reading.

@@ -49,7 +49,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let building = load_building(&args.building)?;
     let robot = RobotProfile::load(&args.robot)?;
     let survey = SurveyedMap::of(&building, 0.05);
-    let start = parse_start(&survey, &args.start)?;
+    let start = super::plan::place_or(&survey, &args.start, true).context("--start")?;
     if !(args.max_time.is_finite() && args.max_time >= 0.0) {
         bail!("--max-time {}: must be a number of seconds, at least 0", args.max_time);
     }
@@ -184,17 +184,4 @@ fn write_pictures(
             .extend(stairway::output::floors::save_floors(&planner, Some(&route), out, |f| format!("floor_{f}.png"))?);
     }
     Ok(written)
-}
-
-/// A place name, or `X,Y,FLOOR`.
-fn parse_start(map: &SurveyedMap, text: &str) -> Result<Waypoint> {
-    if let Some(w) = map.place(text) {
-        return Ok(w);
-    }
-    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
-    let [x, y, floor] = parts.as_slice() else {
-        let names: Vec<&str> = map.places.iter().map(|(n, _)| n.as_str()).collect();
-        bail!("--start {text:?}: neither X,Y,FLOOR nor a place of this building ({})", names.join(", "));
-    };
-    super::plan::waypoint(map, text, floor, x, y).context("--start")
 }

@@ -37,20 +37,31 @@ pub struct PlanArgs {
 
 /// Parses `FLOOR,X,Y` or a place name.
 pub fn parse_place(map: &SurveyedMap, text: &str) -> Result<Waypoint> {
+    place_or(map, text, false)
+}
+
+/// A place name, or three comma-separated values: `FLOOR,X,Y`, or
+/// `X,Y,FLOOR` when `floor_last`.
+pub fn place_or(map: &SurveyedMap, text: &str, floor_last: bool) -> Result<Waypoint> {
     if let Some(w) = map.place(text) {
         return Ok(w);
     }
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
-    let [floor, x, y] = parts.as_slice() else {
-        let names: Vec<&str> = map.places.iter().map(|(n, _)| n.as_str()).collect();
-        bail!("{text:?}: neither FLOOR,X,Y nor a place of this building ({})", names.join(", "));
+    let form = if floor_last { "X,Y,FLOOR" } else { "FLOOR,X,Y" };
+    let (floor, x, y) = match parts.as_slice() {
+        [x, y, floor] if floor_last => (floor, x, y),
+        [floor, x, y] => (floor, x, y),
+        _ => {
+            let names: Vec<&str> = map.places.iter().map(|(n, _)| n.as_str()).collect();
+            bail!("{text:?}: neither {form} nor a place of this building ({})", names.join(", "));
+        }
     };
     waypoint(map, text, floor, x, y)
 }
 
 /// The point `X`, `Y` on `FLOOR` (by name, or by index among the map's
 /// floors) that `text` spelled out.
-pub fn waypoint(map: &SurveyedMap, text: &str, floor: &str, x: &str, y: &str) -> Result<Waypoint> {
+fn waypoint(map: &SurveyedMap, text: &str, floor: &str, x: &str, y: &str) -> Result<Waypoint> {
     let floor = match map.floor_index(floor) {
         Some(i) => i,
         None => floor

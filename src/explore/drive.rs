@@ -1,7 +1,7 @@
 //! Driving a plan: pure pursuit on the floor, in the frame the robot
 //! believes, and the ride up or down a stairway's true flight.
 
-use stairway_costmap::{ExploreGoal, FloorPlanner};
+use stairway_costmap::{FloorPlanner, Plan};
 use stairway_plugin::Portal;
 use stairway_sim::building::StairTruth;
 use stairway_sim::trajectory::wrap;
@@ -25,14 +25,14 @@ const STAIR_SPEED_FRACTION: f64 = 0.5;
 const FLIGHT_NEAR_M: f64 = 2.0;
 
 impl Driver<'_> {
-    /// Drives `goal`'s plan for up to `replan_s`; true when it got to the end.
+    /// Drives `plan` for up to `replan_s`; true when it got to the end.
     /// Sets `stuck` when the true world stops it (a wall the map missed, no
     /// true flight where the map has one).
-    pub(super) fn follow(&mut self, goal: &ExploreGoal, planner: &mut FloorPlanner) -> bool {
+    pub(super) fn follow(&mut self, plan: &Plan, planner: &mut FloorPlanner) -> bool {
         self.stuck = false;
         let deadline = self.robot.time_s() + self.setup.replan_s;
-        let path = &goal.plan.path;
-        let mut crossings = goal.plan.stairways.iter();
+        let path = &plan.path;
+        let mut crossings = plan.stairways.iter();
         let Some(first) = path.first() else {
             return true;
         };

@@ -183,37 +183,9 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
     driver.visit();
     // A look around before the first plan: the camera sees nothing behind it.
     driver.turn_by(std::f64::consts::TAU);
-    let mut looked_around_at = Some(driver.pose());
-    let mut explorer = Explorer::new(setup.explore.clone());
-    if setup.policy == Policy::Oracle {
-        driver.tour(progress)?;
-    }
-    while setup.policy != Policy::Oracle && driver.robot.time_s() < setup.max_time_s {
-        let grids = driver.mapper.floor_grids();
-        driver.log_coverage(&grids, progress);
-        let Some((goal, mut planner)) = driver.choose(&mut explorer, grids)? else {
-            // Nothing from here: on a floor just arrived at, or boxed in by what it has not
-            // seen yet. One look around where it stands, then it stops if still nothing.
-            if looked_around_at.is_some_and(|p: BasePose| (p.x - driver.pose().x).hypot(p.y - driver.pose().y) < 0.5) {
-                break;
-            }
-            looked_around_at = Some(driver.pose());
-            driver.turn_by(std::f64::consts::TAU);
-            continue;
-        };
-        let reached = driver.follow(&goal, &mut planner);
-        if reached {
-            if let ExploreTarget::NewFloor { stairway, up } = goal.target {
-                // At the foot (or the head): the floor beyond is the goal.
-                let portal = planner.portals().iter().find(|s| s.portal.stairway == stairway).map(|s| s.portal.clone());
-                driver.stuck = !portal.is_some_and(|p| driver.ride(&p, up));
-            } else {
-                driver.look_at(goal.look_at_m);
-            }
-        }
-        if reached || driver.stuck {
-            explorer.tried(&goal);
-        }
+    match setup.policy {
+        Policy::Oracle => driver.tour(progress)?,
+        Policy::Explore | Policy::Flat => driver.explore(progress)?,
     }
     driver.mapper.finish();
     let report = driver.report(wall.elapsed().as_secs_f64());
@@ -288,6 +260,42 @@ impl Driver<'_> {
         self.turn_by(wrap(want - o.yaw));
     }
 
+    /// The explorer's run (or the flat one's): a goal on the maps made so
+    /// far every `replan_s` or on arrival, until none is left or time is up.
+    fn explore(&mut self, progress: &mut dyn FnMut(f64, f64)) -> Result<()> {
+        let mut looked_around_at = Some(self.pose());
+        let mut explorer = Explorer::new(self.setup.explore.clone());
+        while self.robot.time_s() < self.setup.max_time_s {
+            let grids = self.mapper.floor_grids();
+            self.log_coverage(&grids, progress);
+            let Some((goal, mut planner)) = self.choose(&mut explorer, grids)? else {
+                // Nothing from here: on a floor just arrived at, or boxed in by what it has not
+                // seen yet. One look around where it stands, then it stops if still nothing.
+                if looked_around_at.is_some_and(|p: BasePose| (p.x - self.pose().x).hypot(p.y - self.pose().y) < 0.5) {
+                    break;
+                }
+                looked_around_at = Some(self.pose());
+                self.turn_by(std::f64::consts::TAU);
+                continue;
+            };
+            let reached = self.follow(&goal.plan, &mut planner);
+            if reached {
+                if let ExploreTarget::NewFloor { stairway, up } = goal.target {
+                    // At the foot (or the head): the floor beyond is the goal.
+                    let portal =
+                        planner.portals().iter().find(|s| s.portal.stairway == stairway).map(|s| s.portal.clone());
+                    self.stuck = !portal.is_some_and(|p| self.ride(&p, up));
+                } else {
+                    self.look_at(goal.look_at_m);
+                }
+            }
+            if reached || self.stuck {
+                explorer.tried(&goal);
+            }
+        }
+        Ok(())
+    }
+
     /// The oracle's run: the tour of the true maps, each leg planned on
     /// them from where the robot believes it is, a look around at each stop.
     fn tour(&mut self, progress: &mut dyn FnMut(f64, f64)) -> Result<()> {
@@ -305,20 +313,13 @@ impl Driver<'_> {
                 else {
                     break;
                 };
-                let target = ExploreTarget::Frontier { length_m: 0.0 };
-                let goal = ExploreGoal { target, goal: stop, look_at_m: stop.xy_m, utility: 0.0, plan };
-                if self.follow(&goal, &mut planner) {
+                if self.follow(&plan, &mut planner) {
                     self.turn_by(std::f64::consts::TAU);
                     break;
                 }
                 misses += usize::from(self.stuck);
             }
             let grids = self.mapper.floor_grids();
-            if let Some(grid) = grids.get(nearest(&self.mapper.floors(), self.pose().z)) {
-                if let Some(config) = &self.setup.align {
-                    self.walls = Some((grid.elevation_m, WallField::new(grid, config.sigma_m)));
-                }
-            }
             self.log_coverage(&grids, progress);
             if self.robot.time_s() >= self.setup.max_time_s {
                 break;
@@ -356,9 +357,7 @@ impl Driver<'_> {
         let next = explorer.next(&mut planner, from);
         Ok(next.ok().flatten().map(|g| (g, planner)))
     }
-}
 
-impl Driver<'_> {
     /// Records the coverage of `grids` now, and tells `progress` the explored fraction.
     fn log_coverage(&mut self, grids: &[OccupancyGrid], progress: &mut dyn FnMut(f64, f64)) {
         let per_floor = self.world.coverage(grids);

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::grid::{Occupancy, OccupancyGrid};
 use crate::camera::PinholeCamera;
-use crate::depth::{is_valid, DepthImage};
+use crate::depth::DepthImage;
 
 /// How a frame is matched to a grid. Unknown keys are an error.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -114,21 +114,17 @@ impl WallScan {
         let [lo, hi] = [floor_z + config.band_m[0], floor_z + config.band_m[1]];
         let mut seen = std::collections::HashSet::new();
         let mut points_m = Vec::new();
-        let s = config.pixel_stride as usize;
-        for v in (0..depth.height()).step_by(s) {
-            for u in (0..depth.width()).step_by(s) {
-                let Some(z) = depth.get(u, v).filter(|&z| is_valid(z) && f64::from(z) <= config.max_range_m) else {
-                    continue;
-                };
-                let p = map_from_camera * camera.back_project(f64::from(u), f64::from(v), f64::from(z));
-                if !(lo..=hi).contains(&p.z) {
-                    continue;
-                }
-                let q = [p.x - o.x, p.y - o.y];
-                let key = ((q[0] / CELL_M).round() as i64, (q[1] / CELL_M).round() as i64);
-                if seen.insert(key) {
-                    points_m.push(q);
-                }
+        let near = depth
+            .map_points(camera, map_from_camera, config.pixel_stride)
+            .filter(|(z, _)| f64::from(*z) <= config.max_range_m);
+        for (_, p) in near {
+            if !(lo..=hi).contains(&p.z) {
+                continue;
+            }
+            let q = [p.x - o.x, p.y - o.y];
+            let key = ((q[0] / CELL_M).round() as i64, (q[1] / CELL_M).round() as i64);
+            if seen.insert(key) {
+                points_m.push(q);
             }
         }
         Self { about_m: [o.x, o.y], points_m }

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use crate::camera::PinholeCamera;
-use crate::depth::{is_valid, DepthImage};
+use crate::depth::DepthImage;
 
 /// How depth frames go into the octree.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -82,18 +82,10 @@ impl OctreeMap {
         camera: &PinholeCamera,
         map_from_camera: &Isometry3<f64>,
     ) -> Result<usize, OctomapError> {
-        let s = self.config.pixel_stride;
         let far = self.config.max_range_m;
         self.points.clear();
-        for v in (0..depth.height()).step_by(s as usize) {
-            for u in (0..depth.width()).step_by(s as usize) {
-                let Some(z) = depth.get(u, v).filter(|&z| is_valid(z)) else {
-                    continue;
-                };
-                let p = map_from_camera * camera.back_project(f64::from(u), f64::from(v), f64::from(z));
-                self.points.push([p.x, p.y, p.z]);
-            }
-        }
+        self.points
+            .extend(depth.map_points(camera, map_from_camera, self.config.pixel_stride).map(|(_, p)| [p.x, p.y, p.z]));
         let o = map_from_camera.translation.vector;
         if self.config.ray_per_leaf {
             self.tree.insert_cloud_per_leaf(&self.points, [o.x, o.y, o.z], far)?;
