@@ -74,4 +74,35 @@ fn the_oracle_cli_writes_its_report_coverage_and_floor_maps() {
     let floor = image::open(out.join("floor_0.png")).unwrap().to_rgb8();
     // The path is drawn, in the plan colour, on the ground floor's map.
     assert!(floor.pixels().filter(|p| p.0 == [40, 90, 230]).count() > 50);
+    // The Foxglove file: per plan the believed pose on /tf, the true one, the goal; at the
+    // end the floor's grid and both paths, one pose per plan.
+    let bytes = std::fs::read(out.join("results.mcap")).unwrap();
+    let mut topics = std::collections::BTreeMap::<String, Vec<serde_json::Value>>::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        let value = if message.channel.message_encoding == "json" {
+            serde_json::from_slice(&message.data).unwrap()
+        } else {
+            serde_json::Value::Null
+        };
+        topics.entry(message.channel.topic.clone()).or_default().push(value);
+    }
+    let count = |t: &str| topics.get(t).map_or(0, Vec::len);
+    assert_eq!(count("/tf"), rows.len(), "{:?}", topics.keys());
+    assert_eq!(count("/explore/truth"), rows.len());
+    assert!(count("/explore/goal") >= rows.len() - 1, "a goal at every plan but the last");
+    assert_eq!(count("/stairway/floor0/grid"), 1);
+    let path = &topics["/explore/path"][0]["poses"];
+    assert_eq!(path.as_array().unwrap().len(), rows.len());
+    // The oracle knows its pose: the believed path is the true one.
+    let believed = topics["/explore/believed_path"][0]["poses"].as_array().unwrap();
+    for (b, t) in believed.iter().zip(path.as_array().unwrap()) {
+        for axis in ["x", "y", "z"] {
+            let (b, t) = (b["position"][axis].as_f64().unwrap(), t["position"][axis].as_f64().unwrap());
+            assert!((b - t).abs() < 1e-9, "{axis}: believed {b}, true {t}");
+        }
+    }
+    let goal = &topics["/explore/goal"][0]["pose"]["position"];
+    let start = &path[0]["position"];
+    assert!(goal["x"] != start["x"] || goal["y"] != start["y"], "the first goal is a stop away from the start");
 }

@@ -78,8 +78,22 @@ pub fn run(args: &DetectArgs) -> Result<()> {
             };
             println!("frame {k:5} {:.6}: {seen}", frame.stamp_s);
         }
+        // Each edge: its length and what each end met (see `stairway_plugin::detect::extent`).
+        let lines: Vec<_> = found
+            .iter()
+            .flat_map(|o| &o.lines)
+            .map(|l| {
+                let [a, b] = l.ends_in_camera;
+                let ends = l.ends_seen.map(|e| if e.point().is_some() { "observed" } else { "cut" });
+                json!({
+                    "ends_in_camera_m": [[a.x, a.y, a.z], [b.x, b.y, b.z]],
+                    "length_m": (b - a).norm(), "ends": ends, "whole_m": l.whole().map(|[p, q]| (q - p).norm()),
+                })
+            })
+            .collect();
         per_frame.push(json!({
             "frame": k, "stamp_s": frame.stamp_s, "detected": found.is_some(), "edges": edges, "rejected": why,
+            "lines": lines,
         }));
         let chosen = args.frames.as_ref().map_or(k % 30 == 0, |list| list.contains(&k));
         if let Some(dir) = args.out.as_ref().filter(|_| chosen) {

@@ -80,7 +80,10 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let json = serde_json::to_string_pretty(&run.report)?;
     let path = args.out.join("report.json");
     std::fs::write(&path, &json).with_context(|| format!("{}: cannot write", path.display()))?;
-    let pictures = write_pictures(&run, &survey, &setup.robot, &args.out)?;
+    let mut pictures = write_pictures(&run, &survey, &setup.robot, &args.out)?;
+    let mcap = args.out.join("results.mcap");
+    stairway::output::results::write_explore(&mcap, &run.moments, &run.mapper.floor_grids())?;
+    pictures.push(mcap.display().to_string());
     if args.json {
         println!("{json}");
         return Ok(());
@@ -108,16 +111,24 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     }
     for s in &r.stairways {
         let name = s.truth_name.as_deref().unwrap_or("(no true flight)");
+        let model = s.model.as_ref().map_or(String::new(), |m| {
+            let seen = format!("foot {}, head {}, sides {}", m.seen.foot, m.seen.head, m.seen.sides);
+            let truth = m.truth.map_or(String::new(), |(n, w)| format!(" (truth {n} steps, W {w:.2} m)"));
+            format!(
+                " [h {:.3} m, d {:.3} m, W {:.2} m, P {:.1} deg, {} steps{truth}; seen {seen}]",
+                m.step_height_m, m.step_depth_m, m.width_m, m.pitch_deg, m.step_count
+            )
+        });
         let used = if s.used_by.is_empty() { "not used" } else { "used" };
         let refused = s.refused_by.iter().flat_map(|r| r.reasons.iter().cloned()).collect::<Vec<_>>().join("; ");
         let nowhere = if s.leads_nowhere { ", leads nowhere mapped" } else { "" };
         println!(
-            "  stairway {} on {name}: {used}{nowhere}{}",
+            "  stairway {} on {name}{model}: {used}{nowhere}{}",
             s.id,
             if refused.is_empty() { String::new() } else { format!(", refused: {refused}") }
         );
     }
-    println!("report: {}; coverage: {}", path.display(), pictures.join(", "));
+    println!("report: {}; also: {}", path.display(), pictures.join(", "));
     Ok(())
 }
 

@@ -104,6 +104,22 @@ impl ExploreSetup {
     }
 }
 
+/// The robot at one plan: where it was, where it believed it was, where it
+/// was going, and the stairways as modeled then (for `results.mcap`).
+#[derive(Clone, Debug)]
+pub struct Moment {
+    /// Simulated time \[s\].
+    pub time_s: f64,
+    /// Its true base pose (x forward, z up) in the map.
+    pub truth: Isometry3<f64>,
+    /// The base pose it believed: odometry, corrected.
+    pub believed: Isometry3<f64>,
+    /// The goal it chose then, if any \[m\].
+    pub goal_m: Option<[f64; 3]>,
+    /// The models then.
+    pub models: Vec<stairway_plugin::StairwayModel>,
+}
+
 /// What a run leaves.
 pub struct ExploreRun {
     /// The report.
@@ -115,6 +131,8 @@ pub struct ExploreRun {
     /// At each plan: the simulated time \[s\] and, per building floor, the
     /// reachable area the maps know as free \[m^2\].
     pub coverage: Vec<(f64, Vec<f64>)>,
+    /// The robot at each plan.
+    pub moments: Vec<Moment>,
 }
 
 /// The live state of one run.
@@ -138,6 +156,7 @@ struct Driver<'a> {
     /// Alignments applied.
     aligned: usize,
     coverage: Vec<(f64, Vec<f64>)>,
+    moments: Vec<Moment>,
 }
 
 /// Explores `building` as `setup` says; `progress` gets the simulated
@@ -176,6 +195,7 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
         frames: 0,
         aligned: 0,
         coverage: Vec::new(),
+        moments: Vec::new(),
     };
     if let Some(a) = &setup.align {
         a.validate().map_err(|e| anyhow::anyhow!("align: {e}"))?;
@@ -189,7 +209,8 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
     }
     driver.mapper.finish();
     let report = driver.report(wall.elapsed().as_secs_f64());
-    Ok(ExploreRun { report, mapper: driver.mapper, path: driver.path, coverage: driver.coverage })
+    let Driver { mapper, path, coverage, moments, .. } = driver;
+    Ok(ExploreRun { report, mapper, path, coverage, moments })
 }
 
 /// The camera on a robot of `profile`: its height, level.
@@ -278,6 +299,7 @@ impl Driver<'_> {
                 self.turn_by(std::f64::consts::TAU);
                 continue;
             };
+            self.aim(goal.goal);
             let reached = self.follow(&goal.plan, &mut planner);
             if reached {
                 if let ExploreTarget::NewFloor { stairway, up } = goal.target {
@@ -313,6 +335,7 @@ impl Driver<'_> {
                 else {
                     break;
                 };
+                self.aim(stop);
                 if self.follow(&plan, &mut planner) {
                     self.turn_by(std::f64::consts::TAU);
                     break;
@@ -360,10 +383,28 @@ impl Driver<'_> {
 
     /// Records the coverage of `grids` now, and tells `progress` the explored fraction.
     fn log_coverage(&mut self, grids: &[OccupancyGrid], progress: &mut dyn FnMut(f64, f64)) {
+        let base = |p: BasePose| Isometry3::new(nalgebra::Vector3::new(p.x, p.y, p.z), nalgebra::Vector3::z() * p.yaw);
+        self.moments.push(Moment {
+            time_s: self.robot.time_s(),
+            truth: base(self.robot.truth()),
+            believed: base(self.pose()),
+            goal_m: None,
+            models: self.mapper.stairways().into_iter().cloned().collect(),
+        });
         let per_floor = self.world.coverage(grids);
         let (explored, reachable) = per_floor.iter().fold((0.0, 0.0), |(e, r), (x, y)| (e + x, r + y));
         self.coverage.push((self.robot.time_s(), per_floor.iter().map(|c| c.0).collect()));
         progress(self.robot.time_s(), if reachable > 0.0 { explored / reachable } else { 0.0 });
+    }
+}
+
+impl Driver<'_> {
+    /// Records `goal` as the one the robot goes for now.
+    fn aim(&mut self, goal: Waypoint) {
+        let z = self.world.floor_z(goal.floor);
+        if let Some(m) = self.moments.last_mut() {
+            m.goal_m = Some([goal.xy_m[0], goal.xy_m[1], z]);
+        }
     }
 }
 

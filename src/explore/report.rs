@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 use stairway_costmap::{judge, judge_descent, VerdictConfig};
-use stairway_plugin::{Portal, SeenFrom};
+use stairway_plugin::{Portal, Seen, SeenFrom, StairwayModel};
 use stairway_sim::building::StairTruth;
 use stairway_sim::trajectory::wrap;
 
@@ -76,6 +76,29 @@ pub struct StairwayUse {
     pub refused_by: Vec<Refusal>,
     /// Whether its far end stayed off every mapped floor.
     pub leads_nowhere: bool,
+    /// The model at the end of the run.
+    pub model: Option<ModelSummary>,
+}
+
+/// A stairway's model in brief, beside its flight's truth where it lies on one.
+#[derive(Clone, Debug, Serialize)]
+pub struct ModelSummary {
+    /// Observations aggregated.
+    pub observations: usize,
+    /// Steps modeled (the truth's, where known, in `truth_steps`).
+    pub step_count: u32,
+    /// Riser height \[m\].
+    pub step_height_m: f64,
+    /// Tread depth \[m\].
+    pub step_depth_m: f64,
+    /// Width \[m\]: observed where `seen.sides` is 2, a lower bound otherwise.
+    pub width_m: f64,
+    /// Slope \[deg\].
+    pub pitch_deg: f64,
+    /// What was seen of it.
+    pub seen: Seen,
+    /// The true flight's steps and width \[m\], where the stairway lies on one.
+    pub truth: Option<(u32, f64)>,
 }
 
 /// A robot's refusal of a stairway.
@@ -121,8 +144,8 @@ impl Driver<'_> {
             .portals()
             .iter()
             .map(|p| {
-                let seen_from = models.iter().find(|m| m.id == p.stairway).map_or(SeenFrom::Below, |m| m.seen_from);
-                self.stairway_use(p, seen_from)
+                let model = models.iter().find(|m| m.id == p.stairway).copied();
+                self.stairway_use(p, model)
             })
             .collect();
         ExploreReport {
@@ -145,7 +168,7 @@ impl Driver<'_> {
         }
     }
 
-    fn stairway_use(&self, p: &Portal, seen_from: SeenFrom) -> StairwayUse {
+    fn stairway_use(&self, p: &Portal, model: Option<&StairwayModel>) -> StairwayUse {
         let truth = self.world.flights().iter().find(|f| lies_on(p, f));
         let truth_name = truth.map(|f| f.name.clone());
         let robot_id = self.setup.robot.name.clone();
@@ -162,11 +185,21 @@ impl Driver<'_> {
         StairwayUse {
             id: p.stairway,
             truth_name,
-            seen_from,
+            seen_from: model.map_or(SeenFrom::Below, |m| m.seen_from),
             found_at_m: p.bottom_m,
             used_by: if used { vec![robot_id] } else { Vec::new() },
             refused_by,
             leads_nowhere: p.bottom_floor.is_none() || p.top_floor.is_none(),
+            model: model.map(|m| ModelSummary {
+                observations: m.observations,
+                step_count: m.step_count,
+                step_height_m: m.step_height_m,
+                step_depth_m: m.step_depth_m,
+                width_m: m.width_m(),
+                pitch_deg: m.pitch_deg,
+                seen: m.seen,
+                truth: truth.map(|f| (f.step_count, f.width_m)),
+            }),
         }
     }
 }

@@ -49,13 +49,11 @@ struct Live {
 /// transform at every frame and the models at every refit, then the
 /// results, into one MCAP.
 pub struct ResultsMcap {
-    path: PathBuf,
-    writer: mcap::Writer<BufWriter<File>>,
+    sink: Sink,
     live: Live,
     depth_every: usize,
     seen: usize,
     last_stamp: Time,
-    sequence: u32,
     /// The camera's pose at every frame, for the path.
     path_m: Vec<nalgebra::Isometry3<f64>>,
     /// What the last models update showed, to write one only when a refit changed it.
@@ -80,31 +78,30 @@ fn json_channel(writer: &mut mcap::Writer<BufWriter<File>>, schema: &str, topic:
     writer.add_channel(schema, topic, "json", &BTreeMap::new())
 }
 
-impl ResultsMcap {
-    /// Creates `path`.
-    pub fn create(path: &Path, depth_every: usize) -> Result<Self> {
+/// An MCAP file being written: its channels and messages in sequence.
+struct Sink {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    sequence: u32,
+}
+
+impl Sink {
+    fn create(path: &Path) -> Result<Self> {
         let file = File::create(path).with_context(|| format!("{}: cannot create", path.display()))?;
-        let mut writer = mcap::Writer::new(BufWriter::new(file)).with_context(|| format!("{}", path.display()))?;
-        let mut cdr_channel = |type_name: &str, topic: &str| -> mcap::McapResult<u16> {
-            let definition = msgs::definition(type_name).unwrap_or_default();
-            let schema = writer.add_schema(type_name, "ros2msg", definition.as_bytes())?;
-            writer.add_channel(schema, topic, "cdr", &BTreeMap::new())
-        };
-        let depth = cdr_channel(types::IMAGE, "/camera/depth/image_raw")?;
-        let tf = cdr_channel(types::TF, "/tf")?;
-        let calibration = json_channel(&mut writer, "foxglove.CameraCalibration", "/camera/depth/calibration")?;
-        let models = json_channel(&mut writer, "foxglove.SceneUpdate", "/stairway/models")?;
-        Ok(Self {
-            path: path.to_owned(),
-            writer,
-            live: Live { depth, calibration, tf, models },
-            depth_every: depth_every.max(1),
-            seen: 0,
-            last_stamp: Time::default(),
-            sequence: 0,
-            path_m: Vec::new(),
-            shown: Vec::new(),
-        })
+        let writer = mcap::Writer::new(BufWriter::new(file)).with_context(|| format!("{}", path.display()))?;
+        Ok(Self { path: path.to_owned(), writer, sequence: 0 })
+    }
+
+    /// A channel of CDR-encoded ROS 2 `type_name` messages on `topic`.
+    fn cdr_channel(&mut self, type_name: &str, topic: &str) -> Result<u16> {
+        let definition = msgs::definition(type_name).unwrap_or_default();
+        let schema = self.writer.add_schema(type_name, "ros2msg", definition.as_bytes())?;
+        Ok(self.writer.add_channel(schema, topic, "cdr", &BTreeMap::new())?)
+    }
+
+    /// A channel of JSON-encoded `schema` messages on `topic`.
+    fn json_channel(&mut self, schema: &str, topic: &str) -> Result<u16> {
+        Ok(json_channel(&mut self.writer, schema, topic)?)
     }
 
     fn put(&mut self, channel: u16, stamp: Time, data: &[u8]) -> Result<()> {
@@ -117,6 +114,49 @@ impl ResultsMcap {
             publish_time: ns,
         };
         self.writer.write_to_known_channel(&header, data).with_context(|| format!("{}", self.path.display()))
+    }
+
+    /// Writes `value` as JSON on `channel`.
+    fn put_json(&mut self, channel: u16, stamp: Time, value: &Value) -> Result<()> {
+        self.put(channel, stamp, serde_json::to_string(value)?.as_bytes())
+    }
+
+    /// Each floor's occupancy on its own `foxglove.Grid` channel.
+    fn floor_grids(&mut self, grids: &[stairway_plugin::OccupancyGrid], frame_id: &str, stamp: Time) -> Result<()> {
+        for (i, grid) in grids.iter().enumerate() {
+            let channel = self.json_channel("foxglove.Grid", &format!("/stairway/floor{i}/grid"))?;
+            self.put_json(channel, stamp, &floor_grid(grid, frame_id, stamp))?;
+        }
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<()> {
+        self.writer.finish().with_context(|| format!("{}", self.path.display()))?;
+        Ok(())
+    }
+}
+
+impl ResultsMcap {
+    /// Creates `path`.
+    pub fn create(path: &Path, depth_every: usize) -> Result<Self> {
+        let mut sink = Sink::create(path)?;
+        let depth = sink.cdr_channel(types::IMAGE, "/camera/depth/image_raw")?;
+        let tf = sink.cdr_channel(types::TF, "/tf")?;
+        let calibration = sink.json_channel("foxglove.CameraCalibration", "/camera/depth/calibration")?;
+        let models = sink.json_channel("foxglove.SceneUpdate", "/stairway/models")?;
+        Ok(Self {
+            sink,
+            live: Live { depth, calibration, tf, models },
+            depth_every: depth_every.max(1),
+            seen: 0,
+            last_stamp: Time::default(),
+            path_m: Vec::new(),
+            shown: Vec::new(),
+        })
+    }
+
+    fn put(&mut self, channel: u16, stamp: Time, data: &[u8]) -> Result<()> {
+        self.sink.put(channel, stamp, data)
     }
 
     /// Records a frame once `mapper` has taken it: its camera transform,
@@ -152,32 +192,73 @@ impl ResultsMcap {
     /// Writes the scene, the portal graph and the edge points at the last stamp, and closes the file.
     pub fn finish(mut self, result: &RunResult) -> Result<()> {
         let stamp = self.last_stamp;
+        let sink = &mut self.sink;
         for (robot, _) in &result.verdicts {
-            let schema = json_schema(&mut self.writer, "foxglove.SceneUpdate")?;
-            let topic = format!("/stairway/scene/{}", robot.name);
-            let channel = self.writer.add_channel(schema, &topic, "json", &BTreeMap::new())?;
-            let scene = scene(&result.findings(), &robot.name, stamp);
-            self.put(channel, stamp, serde_json::to_string(&scene)?.as_bytes())?;
+            let channel = sink.json_channel("foxglove.SceneUpdate", &format!("/stairway/scene/{}", robot.name))?;
+            sink.put_json(channel, stamp, &scene(&result.findings(), &robot.name, stamp))?;
         }
-        let schema = json_schema(&mut self.writer, "foxglove.SceneUpdate")?;
-        let channel = self.writer.add_channel(schema, "/stairway/portals", "json", &BTreeMap::new())?;
-        self.put(channel, stamp, serde_json::to_string(&portal_graph(&result.findings(), stamp))?.as_bytes())?;
-        let schema = json_schema(&mut self.writer, "foxglove.PointCloud")?;
-        let channel = self.writer.add_channel(schema, "/stairway/edge_points", "json", &BTreeMap::new())?;
-        self.put(channel, stamp, serde_json::to_string(&edge_points(&result.findings(), stamp))?.as_bytes())?;
-        for (i, grid) in result.mapper.floor_grids().iter().enumerate() {
-            let channel = json_channel(&mut self.writer, "foxglove.Grid", &format!("/stairway/floor{i}/grid"))?;
-            self.put(channel, stamp, serde_json::to_string(&floor_grid(grid, &result.frame_id, stamp))?.as_bytes())?;
-        }
-        let channel = json_channel(&mut self.writer, "foxglove.PosesInFrame", "/camera/path")?;
-        self.put(
-            channel,
-            stamp,
-            serde_json::to_string(&camera_path(&self.path_m, &result.frame_id, stamp))?.as_bytes(),
-        )?;
-        self.writer.finish().with_context(|| format!("{}", self.path.display()))?;
-        Ok(())
+        let channel = sink.json_channel("foxglove.SceneUpdate", "/stairway/portals")?;
+        sink.put_json(channel, stamp, &portal_graph(&result.findings(), stamp))?;
+        let channel = sink.json_channel("foxglove.PointCloud", "/stairway/edge_points")?;
+        sink.put_json(channel, stamp, &edge_points(&result.findings(), stamp))?;
+        sink.floor_grids(&result.mapper.floor_grids(), &result.frame_id, stamp)?;
+        let channel = sink.json_channel("foxglove.PosesInFrame", "/camera/path")?;
+        sink.put_json(channel, stamp, &camera_path(&self.path_m, &result.frame_id, stamp))?;
+        self.sink.finish()
     }
+}
+
+/// Writes an exploration run's `results.mcap` at `path`, in the map frame
+/// `frame_id`: at each plan `/tf` (`map` to `base_link`, where the robot
+/// believed it was), `/explore/truth` and `/explore/goal`
+/// (`foxglove.PoseInFrame`: where it was, and where it was going), and
+/// `/stairway/models` when they changed; at the end each floor's grid and
+/// `/explore/path` and `/explore/believed_path` (`foxglove.PosesInFrame`).
+pub fn write_explore(
+    path: &Path,
+    moments: &[crate::explore::Moment],
+    grids: &[stairway_plugin::OccupancyGrid],
+) -> Result<()> {
+    const FRAME: &str = "map";
+    let mut sink = Sink::create(path)?;
+    let tf = sink.cdr_channel(types::TF, "/tf")?;
+    let truth = sink.json_channel("foxglove.PoseInFrame", "/explore/truth")?;
+    let goal = sink.json_channel("foxglove.PoseInFrame", "/explore/goal")?;
+    let models_channel = sink.json_channel("foxglove.SceneUpdate", "/stairway/models")?;
+    let mut shown: Vec<ModelKey> = Vec::new();
+    let as_pose = |p: &nalgebra::Isometry3<f64>| {
+        let t = p.translation.vector;
+        pose([t.x, t.y, t.z], p.rotation)
+    };
+    for m in moments {
+        let stamp = Time::from_seconds(m.time_s.max(0.0));
+        let bytes = msgs::encode(
+            types::TF,
+            &TfMessage { transforms: vec![transform(FRAME, "base_link", stamp, &m.believed)] },
+        )?;
+        sink.put(tf, stamp, &bytes)?;
+        sink.put_json(truth, stamp, &json!({ "timestamp": ts(stamp), "frame_id": FRAME, "pose": as_pose(&m.truth) }))?;
+        if let Some(g) = m.goal_m {
+            let at = pose(g, UnitQuaternion::identity());
+            sink.put_json(goal, stamp, &json!({ "timestamp": ts(stamp), "frame_id": FRAME, "pose": at }))?;
+        }
+        let models: Vec<&StairwayModel> = m.models.iter().collect();
+        let keys: Vec<ModelKey> = models.iter().map(|m| model_key(m)).collect();
+        if keys != shown {
+            sink.put_json(models_channel, stamp, &models_update(&models, &shown, FRAME, stamp))?;
+            shown = keys;
+        }
+    }
+    let stamp = Time::from_seconds(moments.last().map_or(0.0, |m| m.time_s.max(0.0)));
+    sink.floor_grids(grids, FRAME, stamp)?;
+    for (topic, poses) in [
+        ("/explore/path", moments.iter().map(|m| m.truth).collect::<Vec<_>>()),
+        ("/explore/believed_path", moments.iter().map(|m| m.believed).collect()),
+    ] {
+        let channel = sink.json_channel("foxglove.PosesInFrame", topic)?;
+        sink.put_json(channel, stamp, &camera_path(&poses, FRAME, stamp))?;
+    }
+    sink.finish()
 }
 
 fn ts(t: Time) -> Value {
