@@ -77,11 +77,79 @@ fn read(depth: &DepthImage, camera: &PinholeCamera, p: &Point3<f64>) -> Pixel {
     }
 }
 
+/// Pixels either side of a walk's sample, across the edge's image, where
+/// the nosing is also looked for: a fitted line leaves the edge's pixels by
+/// a pixel or two over its length, and a sample off the edge reads what
+/// lies above or below the nosing (a post's foot on the tread behind, a
+/// tread seen at a grazing angle), which is deeper than the edge by more
+/// than the tolerance and read alone would end the walk as empty space.
+const ACROSS_PX: [f64; 5] = [0.0, -1.0, 1.0, -2.0, 2.0];
+
+/// The most the nosing's depth may be read past the reach of a fit's end
+/// with that end still the edge's own \[m\]: two walk steps. Where it runs
+/// on farther, either the line stopped short of the edge's end (at an open
+/// side, the corner breaks the edge's pixels over 5-8 cm) or something flush
+/// beyond it (a stringer's or a rail foot's 4-5 cm) reads as more nosing.
+/// The walk cannot tell which, so the end is cut: in the three-floor lab's
+/// lobby flight (open sides, 2.40 m), allowing 6 cm left its edges seen whole
+/// at 2.33 m; walking on to where the depth ends put the office's
+/// open-riser service stair (0.80 m) at 0.89 m, its stringers included.
+const RUNS_ON_M: f64 = 0.02;
+
+/// What the readings at one walk sample say of the nosing there.
+enum Sample {
+    /// The nosing's own depth, within the quantisation's half step, at the
+    /// sample's own pixel (`true`) or only at one beside it.
+    Nosing(bool),
+    /// Within the tolerance of the line's depth, but not the nosing's own.
+    Near,
+    /// No reading at any of the sample's pixels.
+    Missing,
+    /// Past the image's border.
+    Outside,
+    /// Only surfaces off the line's depth: the one on the line itself, if read.
+    Off(Option<Point3<f64>>),
+}
+
+fn sample(depth: &DepthImage, camera: &PinholeCamera, p: &Point3<f64>, across: (f64, f64)) -> Sample {
+    let tolerance = tolerance_m(p.z);
+    let mut centre = None;
+    let (mut near, mut any) = (false, false);
+    for (i, k) in ACROSS_PX.iter().enumerate() {
+        let q = Point3::new(p.x + k * across.0 * p.z / camera.fx, p.y + k * across.1 * p.z / camera.fy, p.z);
+        match read(depth, camera, &q) {
+            Pixel::Outside if i == 0 => return Sample::Outside,
+            Pixel::Outside | Pixel::Missing => {}
+            Pixel::Seen(r) => {
+                any = true;
+                let dz = (r.z - p.z).abs();
+                // The nosing's own depth is within a third of the tolerance (the
+                // quantisation's half step); past a concave corner with a wall the
+                // residual grows by a few millimetres a step, still inside the
+                // tolerance for a step or two: those do not lengthen the edge.
+                if dz <= tolerance / 3.0 {
+                    return Sample::Nosing(i == 0);
+                }
+                near |= dz <= tolerance;
+                if i == 0 {
+                    centre = Some(r);
+                }
+            }
+        }
+    }
+    match (near, any) {
+        (true, _) => Sample::Near,
+        (false, false) => Sample::Missing,
+        (false, true) => Sample::Off(centre),
+    }
+}
+
 /// Walks from `end` along `outward` (a unit vector along the edge, away
 /// from its other end). An observed end lies where the nosing's depth was
 /// last read, but at most `reach_m` past `end`: the fit's end falls short
 /// of the nosing's by the pixels the boundary removal took, while what
 /// lies flush beyond it (a stringer, a rail's foot) reads as more nosing.
+/// A nosing that runs on more than 2 cm past that reach is cut.
 pub fn classify_end(
     depth: &DepthImage,
     camera: &PinholeCamera,
@@ -89,41 +157,60 @@ pub fn classify_end(
     outward: Vector3<f64>,
     reach_m: f64,
 ) -> EndSeen {
-    let observed = |last: Point3<f64>| {
-        let past = (last - end).dot(&outward).clamp(0.0, reach_m.max(0.0));
-        EndSeen::Observed(end + outward * past)
+    let reach_m = reach_m.max(0.0);
+    // The end lies where the nosing was last read on the line itself; how far
+    // it runs on counts the pixels beside the line too (`farthest`).
+    let observed = |last: Point3<f64>, farthest: f64| {
+        if farthest > reach_m + RUNS_ON_M {
+            return EndSeen::Cut;
+        }
+        EndSeen::Observed(end + outward * (last - end).dot(&outward).clamp(0.0, reach_m))
     };
-    let mut last = end;
+    // The edge's direction in the image at the end, and across it.
+    let ahead = end + outward * WALK_STEP_M;
+    let across = match (camera.project(&end), camera.project(&ahead)) {
+        (Some((u0, v0)), Some((u1, v1))) => {
+            let (du, dv) = (u1 - u0, v1 - v0);
+            let n = du.hypot(dv);
+            if n > 1e-9 {
+                (-dv / n, du / n)
+            } else {
+                (0.0, 1.0)
+            }
+        }
+        _ => return EndSeen::Cut,
+    };
+    let (mut last, mut farthest) = (end, 0.0);
     let mut missing = 0.0;
     let steps = (MAX_EXTENSION_M / WALK_STEP_M) as usize;
     for j in 1..=steps {
         let p = end + outward * (j as f64 * WALK_STEP_M);
-        match read(depth, camera, &p) {
-            Pixel::Outside => return EndSeen::Cut,
-            Pixel::Missing => {
+        match sample(depth, camera, &p, across) {
+            Sample::Outside => return EndSeen::Cut,
+            Sample::Missing => {
                 missing += WALK_STEP_M;
                 if missing >= MAX_MISSING_M {
                     return EndSeen::Cut;
                 }
             }
-            Pixel::Seen(q) => {
+            Sample::Nosing(on_line) => {
                 missing = 0.0;
-                let dz = q.z - p.z;
-                let tolerance = tolerance_m(p.z);
-                if dz.abs() <= tolerance {
-                    // The nosing's own depth is within a third of the tolerance (the
-                    // quantisation's half step); past a concave corner with a wall the
-                    // residual grows by a few millimetres a step, still inside the
-                    // tolerance for a step or two: those do not lengthen the edge.
-                    if dz.abs() <= tolerance / 3.0 {
-                        last = p;
-                    }
-                } else if dz > tolerance {
-                    // Empty space beside the flight: what is seen lies beyond the line.
-                    return observed(last);
-                } else if (q - last).dot(&outward).abs() <= ABUTS_M {
-                    return observed(last);
-                } else {
+                farthest = j as f64 * WALK_STEP_M;
+                if on_line {
+                    last = p;
+                }
+            }
+            Sample::Near => missing = 0.0,
+            // Empty space beside the flight: what is seen lies beyond the line.
+            Sample::Off(Some(q)) if q.z - p.z > 0.0 => return observed(last, farthest),
+            // Something nearer standing at the end (a wall, the rail's own post).
+            Sample::Off(Some(q)) if (q - last).dot(&outward).abs() <= ABUTS_M => return observed(last, farthest),
+            Sample::Off(Some(_)) => return EndSeen::Cut,
+            // Off the line's depth only beside it, and no reading on it: empty space
+            // seen past a thin edge's end, or its pixels lost. Nothing is known.
+            Sample::Off(None) => {
+                missing += WALK_STEP_M;
+                if missing >= MAX_MISSING_M {
                     return EndSeen::Cut;
                 }
             }
@@ -316,6 +403,30 @@ mod tests {
         });
         let p = classify_end(&side_wall, &camera, end, right, 1.0).point().expect("meets a wall");
         assert!((p.x - 0.3).abs() <= 0.02, "stops at {:.3}", p.x);
+    }
+
+    #[test]
+    fn a_line_a_pixel_off_its_edge_walks_on_and_one_stopping_short_of_it_is_cut() {
+        // A nosing 2 m away ending at x = 0.3, the tread above it 0.3 m deeper, open space beyond.
+        let camera = PinholeCamera::kinect_v1();
+        let edge_u = camera.project(&Point3::new(0.3, 0.0, 2.0)).map_or(0.0, |(u, _)| u);
+        let v0 = camera.cy.floor();
+        let depth = DepthImage::from_fn(640, 480, |u, v| match (f64::from(u) + 0.5 <= edge_u, f64::from(v) >= v0) {
+            (true, true) => 2.0,
+            (true, false) => 2.3,
+            (false, _) => 4.0,
+        });
+        // The line's extension runs 1.5 px above the edge, over the tread: read alone,
+        // its first sample would be empty space, and the end observed where the line stops.
+        // The pixels across it find the nosing running on 20 cm past the reach of a fit's
+        // end (1.5 cm): the fit stopped short of the edge, and its end is not seen.
+        let y = (v0 - 1.5 + 0.5 - camera.cy) / camera.fy * 2.0;
+        let end = Point3::new(0.1, y, 2.0);
+        assert_eq!(classify_end(&depth, &camera, end, Vector3::x(), 0.015), EndSeen::Cut);
+        // A fit's end 1 cm short of where the nosing stops is the edge's end.
+        let near = Point3::new(0.29, y, 2.0);
+        let p = classify_end(&depth, &camera, near, Vector3::x(), 0.015).point().expect("observed");
+        assert!((p.x - 0.3).abs() <= 0.015, "stops at {:.3}", p.x);
     }
 
     #[test]
