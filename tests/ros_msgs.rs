@@ -64,4 +64,6 @@ fn rosbags_reads_our_messages_with_our_hashes_and_our_values() {
     }
     assert_eq!(s["start_covariance"].as_array().map(Vec::len), Some(9));
     assert_eq!(s["contributing_robots"][0].as_str(), Some("k2"));
+    let seen = serde_json::json!([model.seen.foot, model.seen.head, model.seen.sides, "below"]);
+    assert_eq!(s["seen"], seen, "what was seen of it, and from where");
 }

@@ -82,6 +82,11 @@ pub struct Stairway {
     pub width_std_error_m: f64,
     pub pitch_std_error_rad: f64,
     pub converged: bool,
+    pub seen_foot: bool,
+    pub seen_head: bool,
+    pub seen_sides: u8,
+    /// `below`, `above` or `both`.
+    pub seen_from: String,
     /// -1: no floor mapped there yet.
     pub bottom_floor: i32,
     /// -1: no floor mapped there yet.
@@ -164,6 +169,10 @@ pub fn stairway(m: &StairwayModel, floors: (Option<usize>, Option<usize>), robot
         width_std_error_m: e.width_m,
         pitch_std_error_rad: e.pitch_deg.to_radians(),
         converged: m.converged,
+        seen_foot: m.seen.foot,
+        seen_head: m.seen.head,
+        seen_sides: m.seen.sides,
+        seen_from: m.seen_from.name().to_owned(),
         bottom_floor: floor(floors.0),
         top_floor: floor(floors.1),
         edges: m
@@ -227,6 +236,14 @@ mod tests {
         for name in [types::STEP_EDGE, types::STAIRWAY, types::STAIRWAY_ARRAY, types::VERDICT, types::VERDICT_ARRAY] {
             let hash = type_hash(name, &definition(name).expect("a definition")).expect(name);
             assert!(hash.starts_with("RIHS01_") && hash.len() == 7 + 64, "{name}: {hash}");
+        }
+    }
+
+    #[test]
+    fn where_a_flight_was_seen_from_is_named_as_the_report_spells_it() {
+        use stairway_plugin::SeenFrom;
+        for from in [SeenFrom::Below, SeenFrom::Above, SeenFrom::Both] {
+            assert_eq!(serde_json::to_value(from).expect("JSON"), from.name(), "{from:?}");
         }
     }
 

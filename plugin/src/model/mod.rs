@@ -223,6 +223,15 @@ pub enum SeenFrom {
 }
 
 impl SeenFrom {
+    /// Its name as the report and the messages spell it: `below`, `above` or `both`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SeenFrom::Below => "below",
+            SeenFrom::Above => "above",
+            SeenFrom::Both => "both",
+        }
+    }
+
     /// Both ends' evidence together.
     pub fn and(self, other: SeenFrom) -> SeenFrom {
         if self == other {

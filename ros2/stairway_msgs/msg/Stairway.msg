@@ -25,6 +25,14 @@ float64 width_std_error_m
 float64 pitch_std_error_rad
 # Whether the estimates are stable over the last refits.
 bool converged
+# What was seen of the flight: the floor before its first riser (the foot), a landing or floor
+# beyond its last nosing (the head), and how many of its two side ends (0, 1 or 2). Without
+# the head, the flight may go on beyond step_count; without both sides, width_m is a lower bound.
+bool seen_foot
+bool seen_head
+uint8 seen_sides
+# Where it was seen from: "below" (its foot's floor), "above" (its head's) or "both".
+string seen_from
 # The mapped floors at its foot and head; -1 where none is mapped yet.
 int32 bottom_floor
 int32 top_floor
