@@ -11,7 +11,7 @@ use stairway_plugin::Portal;
 
 use crate::verdict::Verdict;
 
-/// A portal as an edge between floor elevations.
+/// A portal as an edge between floor elevations, one way or both.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FloorLink {
     /// The caller's index of the portal.
@@ -20,17 +20,27 @@ pub struct FloorLink {
     pub bottom_z: f64,
     /// Elevation of its head \[m\].
     pub top_z: f64,
-    /// Cost of the climb.
-    pub cost: f64,
-    /// Whether the robot may also go down it.
-    pub descend: bool,
+    /// Cost of going up it; `None` where the robot may not.
+    pub up_cost: Option<f64>,
+    /// Cost of going down it; `None` where the robot may not.
+    pub down_cost: Option<f64>,
 }
 
 impl FloorLink {
-    /// The link of a portal the robot may use (`None` when its verdict refuses it).
-    pub fn of(index: usize, portal: &Portal, verdict: &Verdict, may_descend: bool) -> Option<Self> {
-        let cost = verdict.cost.filter(|_| verdict.ok)?;
-        Some(Self { portal: index, bottom_z: portal.bottom_m[2], top_z: portal.top_m[2], cost, descend: may_descend })
+    /// The link of a portal by the robot's verdicts on going `up` and
+    /// `down` it; `None` when both refuse it. A flight the robot may only
+    /// descend (steeper up than its climbing limit, or learnt from above)
+    /// is a link down alone.
+    pub fn of(index: usize, portal: &Portal, up: &Verdict, down: &Verdict) -> Option<Self> {
+        let cost = |v: &Verdict| v.cost.filter(|_| v.ok);
+        let (up_cost, down_cost) = (cost(up), cost(down));
+        (up_cost.is_some() || down_cost.is_some()).then(|| Self {
+            portal: index,
+            bottom_z: portal.bottom_m[2],
+            top_z: portal.top_m[2],
+            up_cost,
+            down_cost,
+        })
     }
 }
 
@@ -57,9 +67,11 @@ impl FloorGraph {
             if a == b {
                 continue;
             }
-            graph.add_edge(a, b, (l.portal, l.cost));
-            if l.descend {
-                graph.add_edge(b, a, (l.portal, l.cost));
+            if let Some(cost) = l.up_cost {
+                graph.add_edge(a, b, (l.portal, cost));
+            }
+            if let Some(cost) = l.down_cost {
+                graph.add_edge(b, a, (l.portal, cost));
             }
         }
         Self { graph }
@@ -120,7 +132,7 @@ mod tests {
     use super::*;
 
     fn link(portal: usize, a: f64, b: f64, cost: f64, descend: bool) -> FloorLink {
-        FloorLink { portal, bottom_z: a, top_z: b, cost, descend }
+        FloorLink { portal, bottom_z: a, top_z: b, up_cost: Some(cost), down_cost: descend.then_some(cost) }
     }
 
     #[test]
@@ -135,5 +147,53 @@ mod tests {
         assert_eq!(g.route(1, 0), Some(vec![0]));
         assert_eq!(g.route(2, 0), None);
         assert_eq!(g.floor_at(3.3), Some(1));
+    }
+
+    #[test]
+    fn a_flight_the_robot_may_only_descend_links_its_floors_downward_alone() {
+        use crate::{judge, judge_descent, RobotProfile, VerdictConfig};
+        // A 40 deg flight from 0 to 3.0 m: over a climbing limit of 35 deg, within a
+        // descending one of 45 deg.
+        let portal = Portal {
+            stairway: 0,
+            name: None,
+            bottom_floor: Some(0),
+            top_floor: Some(1),
+            bottom_m: [0.0, 0.0, 0.0],
+            top_m: [3.34, 0.0, 3.0],
+            step_height_m: 0.2,
+            step_depth_m: 0.238,
+            width_m: 1.0,
+            pitch_deg: 40.0,
+            step_count: 15,
+            std_error: stairway_plugin::StdErrors {
+                step_height_m: 0.002,
+                step_depth_m: 0.002,
+                width_m: 0.01,
+                pitch_deg: 0.2,
+            },
+            seen: stairway_plugin::Seen::WHOLE,
+        };
+        let robot = RobotProfile {
+            max_step_height_m: 0.3,
+            max_pitch_deg: 35.0,
+            min_width_m: 0.6,
+            min_step_depth_m: 0.2,
+            may_descend: true,
+            max_descent_pitch_deg: Some(45.0),
+            ..RobotProfile::default()
+        };
+        let config = VerdictConfig::default();
+        let (up, down) = (judge(&robot, &portal, &config), judge_descent(&robot, &portal, &config));
+        assert!(!up.ok && down.ok, "up {:?}, down {:?}", up.reasons, down.reasons);
+        let link = FloorLink::of(0, &portal, &up, &down).expect("a link down");
+        assert_eq!(link.up_cost, None);
+        let g = FloorGraph::new(&[0.0, 3.0], &[link], 0.25);
+        assert_eq!(g.route(1, 0), Some(vec![0]), "down it");
+        assert_eq!(g.route(0, 1), None, "never up it");
+        // Refused both ways: no link.
+        let refused = RobotProfile { may_descend: false, ..robot };
+        let down = judge_descent(&refused, &portal, &config);
+        assert!(FloorLink::of(0, &portal, &up, &down).is_none());
     }
 }

@@ -343,15 +343,15 @@ impl Worker {
         let mut links = Vec::new();
         let own = self.judged.first().map_or(&[][..], |(_, v)| v.as_slice());
         for (i, (p, v)) in self.portals.iter().zip(own).enumerate() {
-            let down = stairway_costmap::judge_descent(robot, p, &config).ok;
-            links.extend(FloorLink::of(i, p, v, down));
+            let down = stairway_costmap::judge_descent(robot, p, &config);
+            links.extend(FloorLink::of(i, p, v, &down));
             entries.push(entry(p.stairway, Source::Own, p, v));
         }
         for (k, f) in self.fleet_only().into_iter().enumerate() {
             let p = f.model.portal(Some(0), None);
             let v = stairway_costmap::judge(robot, &p, &config);
-            let down = stairway_costmap::judge_descent(robot, &p, &config).ok;
-            links.extend(FloorLink::of(self.portals.len() + k, &p, &v, down));
+            let down = stairway_costmap::judge_descent(robot, &p, &config);
+            links.extend(FloorLink::of(self.portals.len() + k, &p, &v, &down));
             entries.push(entry(f.model.id, Source::Fleet, &p, &v));
         }
         let floors = self.mapper.floors();
