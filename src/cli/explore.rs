@@ -80,9 +80,10 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let json = serde_json::to_string_pretty(&run.report)?;
     let path = args.out.join("report.json");
     std::fs::write(&path, &json).with_context(|| format!("{}: cannot write", path.display()))?;
-    let mut pictures = write_pictures(&run, &survey, &setup.robot, &args.out)?;
+    let grids = run.mapper.floor_grids();
+    let mut pictures = write_pictures(&run, &grids, &survey, &setup.robot, &args.out)?;
     let mcap = args.out.join("results.mcap");
-    stairway::output::results::write_explore(&mcap, &run.moments, &run.mapper.floor_grids())?;
+    stairway::output::results::write_explore(&mcap, &run.moments, &grids)?;
     pictures.push(mcap.display().to_string());
     if args.json {
         println!("{json}");
@@ -113,7 +114,10 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         let name = s.truth_name.as_deref().unwrap_or("(no true flight)");
         let model = s.model.as_ref().map_or(String::new(), |m| {
             let seen = format!("foot {}, head {}, sides {}", m.seen.foot, m.seen.head, m.seen.sides);
-            let truth = m.truth.map_or(String::new(), |(n, w)| format!(" (truth {n} steps, W {w:.2} m)"));
+            let truth = m
+                .truth
+                .as_ref()
+                .map_or(String::new(), |t| format!(" (truth {} steps, W {:.2} m)", t.step_count, t.width_m));
             format!(
                 " [h {:.3} m, d {:.3} m, W {:.2} m, P {:.1} deg, {} steps{truth}; seen {seen}]",
                 m.step_height_m, m.step_depth_m, m.width_m, m.pitch_deg, m.step_count
@@ -136,19 +140,20 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
 const FLOOR_COLOURS: [[u8; 3]; 5] = [[40, 90, 230], [230, 120, 30], [40, 160, 70], [150, 60, 180], [200, 40, 60]];
 
 /// `coverage.png` and `coverage.csv` (explored area over simulated time, per
-/// floor), and each mapped floor's costmap with the robot's true path
-/// (`floor_N.png`); returns what it wrote.
+/// floor), and each mapped floor's costmap (`grids`) with the robot's true
+/// path (`floor_N.png`); returns what it wrote.
 fn write_pictures(
     run: &stairway::explore::ExploreRun,
+    grids: &[stairway_plugin::OccupancyGrid],
     survey: &SurveyedMap,
     robot: &RobotProfile,
     out: &std::path::Path,
 ) -> Result<Vec<String>> {
     let floors = survey.floor_names.len();
-    let most = run.coverage.iter().flat_map(|(_, a)| a.iter().copied()).fold(1.0_f64, f64::max);
+    let most = run.moments.iter().flat_map(|m| m.explored_m2.iter().copied()).fold(1.0_f64, f64::max);
     let series: Vec<_> = (0..floors)
         .map(|f| {
-            let points = run.coverage.iter().map(|(t, a)| [*t, a.get(f).copied().unwrap_or(0.0)]).collect();
+            let points = run.moments.iter().map(|m| [m.time_s, m.explored_m2.get(f).copied().unwrap_or(0.0)]).collect();
             (points, image::Rgb(FLOOR_COLOURS[f % FLOOR_COLOURS.len()]))
         })
         .collect();
@@ -159,9 +164,9 @@ fn write_pictures(
         .with_context(|| format!("{}: cannot write", chart.display()))?;
     let mut csv =
         format!("sim_time_s,{}\n", survey.floor_names.iter().map(|n| format!("{n}_m2")).collect::<Vec<_>>().join(","));
-    for (t, a) in &run.coverage {
-        let cells: Vec<String> = a.iter().map(|v| format!("{v:.2}")).collect();
-        csv.push_str(&format!("{t:.1},{}\n", cells.join(",")));
+    for m in &run.moments {
+        let cells: Vec<String> = m.explored_m2.iter().map(|v| format!("{v:.2}")).collect();
+        csv.push_str(&format!("{:.1},{}\n", m.time_s, cells.join(",")));
     }
     let table = out.join("coverage.csv");
     std::fs::write(&table, csv).with_context(|| format!("{}: cannot write", table.display()))?;
@@ -173,11 +178,10 @@ fn write_pictures(
     };
     let path: Vec<Waypoint> =
         run.path.iter().filter_map(|w| on_map(w.floor).map(|floor| Waypoint { floor, xy_m: w.xy_m })).collect();
-    let grids = run.mapper.floor_grids();
     let mut written = vec![chart.display().to_string(), table.display().to_string()];
     if !grids.is_empty() {
         let planner = stairway_costmap::FloorPlanner::new(
-            grids,
+            grids.to_vec(),
             run.mapper.portals(),
             robot.clone(),
             stairway_costmap::VerdictConfig::default(),

@@ -29,7 +29,7 @@ use stairway_sim::odometry::OdometryConfig;
 use stairway_sim::robot::LiveRobot;
 use stairway_sim::trajectory::{wrap, BasePose, MountConfig};
 
-pub use report::{ExploreReport, FloorCoverage, RobotSummary, StairwayUse};
+pub use report::{ExploreReport, FloorCoverage, ModelSummary, RobotSummary, StairwayUse, TrueFlight};
 use world::World;
 
 /// How far from the robot a plan may start, where its own cell is not one to stand on \[m\]:
@@ -105,7 +105,7 @@ impl ExploreSetup {
 }
 
 /// The robot at one plan: where it was, where it believed it was, where it
-/// was going, and the stairways as modeled then (for `results.mcap`).
+/// was going, what its maps had explored, and the stairways as modeled then.
 #[derive(Clone, Debug)]
 pub struct Moment {
     /// Simulated time \[s\].
@@ -116,6 +116,8 @@ pub struct Moment {
     pub believed: Isometry3<f64>,
     /// The goal it chose then, if any \[m\].
     pub goal_m: Option<[f64; 3]>,
+    /// Per building floor, the reachable area its maps knew as free \[m^2\].
+    pub explored_m2: Vec<f64>,
     /// The models then.
     pub models: Vec<stairway_plugin::StairwayModel>,
 }
@@ -128,9 +130,6 @@ pub struct ExploreRun {
     pub mapper: StairwayMapper,
     /// The true path, per control step: floor index and position.
     pub path: Vec<Waypoint>,
-    /// At each plan: the simulated time \[s\] and, per building floor, the
-    /// reachable area the maps know as free \[m^2\].
-    pub coverage: Vec<(f64, Vec<f64>)>,
     /// The robot at each plan.
     pub moments: Vec<Moment>,
 }
@@ -155,7 +154,6 @@ struct Driver<'a> {
     frames: usize,
     /// Alignments applied.
     aligned: usize,
-    coverage: Vec<(f64, Vec<f64>)>,
     moments: Vec<Moment>,
 }
 
@@ -194,7 +192,6 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
         walls: None,
         frames: 0,
         aligned: 0,
-        coverage: Vec::new(),
         moments: Vec::new(),
     };
     if let Some(a) = &setup.align {
@@ -209,8 +206,8 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
     }
     driver.mapper.finish();
     let report = driver.report(wall.elapsed().as_secs_f64());
-    let Driver { mapper, path, coverage, moments, .. } = driver;
-    Ok(ExploreRun { report, mapper, path, coverage, moments })
+    let Driver { mapper, path, moments, .. } = driver;
+    Ok(ExploreRun { report, mapper, path, moments })
 }
 
 /// The camera on a robot of `profile`: its height, level.
@@ -381,24 +378,22 @@ impl Driver<'_> {
         Ok(next.ok().flatten().map(|g| (g, planner)))
     }
 
-    /// Records the coverage of `grids` now, and tells `progress` the explored fraction.
+    /// Records the robot's moment at a plan, its maps' coverage in `grids`,
+    /// and tells `progress` the explored fraction.
     fn log_coverage(&mut self, grids: &[OccupancyGrid], progress: &mut dyn FnMut(f64, f64)) {
-        let base = |p: BasePose| Isometry3::new(nalgebra::Vector3::new(p.x, p.y, p.z), nalgebra::Vector3::z() * p.yaw);
-        self.moments.push(Moment {
-            time_s: self.robot.time_s(),
-            truth: base(self.robot.truth()),
-            believed: base(self.pose()),
-            goal_m: None,
-            models: self.mapper.stairways().into_iter().cloned().collect(),
-        });
         let per_floor = self.world.coverage(grids);
         let (explored, reachable) = per_floor.iter().fold((0.0, 0.0), |(e, r), (x, y)| (e + x, r + y));
-        self.coverage.push((self.robot.time_s(), per_floor.iter().map(|c| c.0).collect()));
+        self.moments.push(Moment {
+            time_s: self.robot.time_s(),
+            truth: self.robot.truth().isometry(),
+            believed: self.pose().isometry(),
+            goal_m: None,
+            explored_m2: per_floor.iter().map(|c| c.0).collect(),
+            models: self.mapper.stairways().into_iter().cloned().collect(),
+        });
         progress(self.robot.time_s(), if reachable > 0.0 { explored / reachable } else { 0.0 });
     }
-}
 
-impl Driver<'_> {
     /// Records `goal` as the one the robot goes for now.
     fn aim(&mut self, goal: Waypoint) {
         let z = self.world.floor_z(goal.floor);

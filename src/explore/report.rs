@@ -85,7 +85,7 @@ pub struct StairwayUse {
 pub struct ModelSummary {
     /// Observations aggregated.
     pub observations: usize,
-    /// Steps modeled (the truth's, where known, in `truth_steps`).
+    /// Steps modeled (the true flight's, where known, in `truth`).
     pub step_count: u32,
     /// Riser height \[m\].
     pub step_height_m: f64,
@@ -97,8 +97,17 @@ pub struct ModelSummary {
     pub pitch_deg: f64,
     /// What was seen of it.
     pub seen: Seen,
-    /// The true flight's steps and width \[m\], where the stairway lies on one.
-    pub truth: Option<(u32, f64)>,
+    /// The true flight, where the stairway lies on one.
+    pub truth: Option<TrueFlight>,
+}
+
+/// The numbers of a building's flight that a model is read against.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrueFlight {
+    /// Its risers.
+    pub step_count: u32,
+    /// Its clear width \[m\].
+    pub width_m: f64,
 }
 
 /// A robot's refusal of a stairway.
@@ -198,7 +207,7 @@ impl Driver<'_> {
                 width_m: m.width_m(),
                 pitch_deg: m.pitch_deg,
                 seen: m.seen,
-                truth: truth.map(|f| (f.step_count, f.width_m)),
+                truth: truth.map(|f| TrueFlight { step_count: f.step_count, width_m: f.width_m }),
             }),
         }
     }

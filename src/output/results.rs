@@ -57,11 +57,27 @@ pub struct ResultsMcap {
     /// The camera's pose at every frame, for the path.
     path_m: Vec<nalgebra::Isometry3<f64>>,
     /// What the last models update showed, to write one only when a refit changed it.
-    shown: Vec<ModelKey>,
+    shown: ShownModels,
 }
 
 /// What a model update shows of a stairway: its id and the bits of its numbers.
 type ModelKey = (usize, [u64; 4], u32, bool);
+
+/// The models the last `/stairway/models` update showed.
+#[derive(Default)]
+struct ShownModels(Vec<ModelKey>);
+
+impl ShownModels {
+    /// The update that shows `models`, when they differ from what was shown last.
+    fn update(&mut self, models: &[&StairwayModel], frame_id: &str, stamp: Time) -> Option<Value> {
+        let keys: Vec<ModelKey> = models.iter().map(|m| model_key(m)).collect();
+        (keys != self.0).then(|| {
+            let update = models_update(models, &self.0, frame_id, stamp);
+            self.0 = keys;
+            update
+        })
+    }
+}
 
 fn model_key(m: &StairwayModel) -> ModelKey {
     let bits = [m.step_height_m, m.step_depth_m, m.size_m.width, m.pitch_deg].map(f64::to_bits);
@@ -116,6 +132,18 @@ impl Sink {
         self.writer.write_to_known_channel(&header, data).with_context(|| format!("{}", self.path.display()))
     }
 
+    /// Writes `parent_from_child` as a one-transform `/tf` message on `channel`.
+    fn put_tf(
+        &mut self,
+        channel: u16,
+        (parent, child): (&str, &str),
+        stamp: Time,
+        parent_from_child: &nalgebra::Isometry3<f64>,
+    ) -> Result<()> {
+        let tf = TfMessage { transforms: vec![transform(parent, child, stamp, parent_from_child)] };
+        self.put(channel, stamp, &msgs::encode(types::TF, &tf)?)
+    }
+
     /// Writes `value` as JSON on `channel`.
     fn put_json(&mut self, channel: u16, stamp: Time, value: &Value) -> Result<()> {
         self.put(channel, stamp, serde_json::to_string(value)?.as_bytes())
@@ -151,12 +179,8 @@ impl ResultsMcap {
             seen: 0,
             last_stamp: Time::default(),
             path_m: Vec::new(),
-            shown: Vec::new(),
+            shown: ShownModels::default(),
         })
-    }
-
-    fn put(&mut self, channel: u16, stamp: Time, data: &[u8]) -> Result<()> {
-        self.sink.put(channel, stamp, data)
     }
 
     /// Records a frame once `mapper` has taken it: its camera transform,
@@ -167,24 +191,17 @@ impl ResultsMcap {
         let stamp = Time::from_seconds(frame.stamp_s.max(0.0));
         self.last_stamp = stamp;
         if let Some(pose) = &frame.pose {
-            let tf = TfMessage { transforms: vec![transform(frame_id, CAMERA_FRAME, stamp, pose)] };
-            let bytes = msgs::encode(types::TF, &tf)?;
-            self.put(self.live.tf, stamp, &bytes)?;
+            self.sink.put_tf(self.live.tf, (frame_id, CAMERA_FRAME), stamp, pose)?;
             self.path_m.push(*pose);
         }
         if (self.seen - 1) % self.depth_every == 0 {
             let header = Header { stamp, frame_id: CAMERA_FRAME.into() };
             let bytes = msgs::encode(types::IMAGE, &Image::depth_16uc1(header, &frame.depth))?;
-            self.put(self.live.depth, stamp, &bytes)?;
-            let calibration = serde_json::to_string(&calibration(&frame.camera, stamp))?;
-            self.put(self.live.calibration, stamp, calibration.as_bytes())?;
+            self.sink.put(self.live.depth, stamp, &bytes)?;
+            self.sink.put_json(self.live.calibration, stamp, &calibration(&frame.camera, stamp))?;
         }
-        let models = mapper.stairways();
-        let keys: Vec<ModelKey> = models.iter().map(|m| model_key(m)).collect();
-        if keys != self.shown {
-            let update = models_update(&models, &self.shown, frame_id, stamp);
-            self.put(self.live.models, stamp, serde_json::to_string(&update)?.as_bytes())?;
-            self.shown = keys;
+        if let Some(update) = self.shown.update(&mapper.stairways(), frame_id, stamp) {
+            self.sink.put_json(self.live.models, stamp, &update)?;
         }
         Ok(())
     }
@@ -225,28 +242,18 @@ pub fn write_explore(
     let truth = sink.json_channel("foxglove.PoseInFrame", "/explore/truth")?;
     let goal = sink.json_channel("foxglove.PoseInFrame", "/explore/goal")?;
     let models_channel = sink.json_channel("foxglove.SceneUpdate", "/stairway/models")?;
-    let mut shown: Vec<ModelKey> = Vec::new();
-    let as_pose = |p: &nalgebra::Isometry3<f64>| {
-        let t = p.translation.vector;
-        pose([t.x, t.y, t.z], p.rotation)
-    };
+    let mut shown = ShownModels::default();
     for m in moments {
         let stamp = Time::from_seconds(m.time_s.max(0.0));
-        let bytes = msgs::encode(
-            types::TF,
-            &TfMessage { transforms: vec![transform(FRAME, "base_link", stamp, &m.believed)] },
-        )?;
-        sink.put(tf, stamp, &bytes)?;
-        sink.put_json(truth, stamp, &json!({ "timestamp": ts(stamp), "frame_id": FRAME, "pose": as_pose(&m.truth) }))?;
+        sink.put_tf(tf, (FRAME, "base_link"), stamp, &m.believed)?;
+        let at = isometry(&m.truth);
+        sink.put_json(truth, stamp, &json!({ "timestamp": ts(stamp), "frame_id": FRAME, "pose": at }))?;
         if let Some(g) = m.goal_m {
             let at = pose(g, UnitQuaternion::identity());
             sink.put_json(goal, stamp, &json!({ "timestamp": ts(stamp), "frame_id": FRAME, "pose": at }))?;
         }
-        let models: Vec<&StairwayModel> = m.models.iter().collect();
-        let keys: Vec<ModelKey> = models.iter().map(|m| model_key(m)).collect();
-        if keys != shown {
-            sink.put_json(models_channel, stamp, &models_update(&models, &shown, FRAME, stamp))?;
-            shown = keys;
+        if let Some(update) = shown.update(&m.models.iter().collect::<Vec<_>>(), FRAME, stamp) {
+            sink.put_json(models_channel, stamp, &update)?;
         }
     }
     let stamp = Time::from_seconds(moments.last().map_or(0.0, |m| m.time_s.max(0.0)));
@@ -271,6 +278,12 @@ fn point(p: [f64; 3]) -> Value {
 
 fn pose(p: [f64; 3], q: UnitQuaternion<f64>) -> Value {
     json!({ "position": point(p), "orientation": { "x": q.i, "y": q.j, "z": q.k, "w": q.w } })
+}
+
+/// `p` as a `foxglove.Pose`.
+fn isometry(p: &nalgebra::Isometry3<f64>) -> Value {
+    let t = p.translation.vector;
+    pose([t.x, t.y, t.z], p.rotation)
 }
 
 /// A stairway as a scene entity: its box, its plane (a thin box along the
@@ -370,13 +383,7 @@ fn floor_grid(grid: &stairway_plugin::OccupancyGrid, frame_id: &str, stamp: Time
 
 /// The camera's pose at every frame.
 fn camera_path(poses: &[nalgebra::Isometry3<f64>], frame_id: &str, stamp: Time) -> Value {
-    let poses: Vec<Value> = poses
-        .iter()
-        .map(|p| {
-            let t = p.translation.vector;
-            pose([t.x, t.y, t.z], p.rotation)
-        })
-        .collect();
+    let poses: Vec<Value> = poses.iter().map(isometry).collect();
     json!({ "timestamp": ts(stamp), "frame_id": frame_id, "poses": poses })
 }
 

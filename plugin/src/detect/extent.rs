@@ -187,7 +187,9 @@ pub fn classify_end(
         let p = end + outward * (j as f64 * WALK_STEP_M);
         match sample(depth, camera, &p, across) {
             Sample::Outside => return EndSeen::Cut,
-            Sample::Missing => {
+            // No reading, or off the line's depth only beside it with no reading on it
+            // (empty space seen past a thin edge's end, or its pixels lost): nothing is known.
+            Sample::Missing | Sample::Off(None) => {
                 missing += WALK_STEP_M;
                 if missing >= MAX_MISSING_M {
                     return EndSeen::Cut;
@@ -206,14 +208,6 @@ pub fn classify_end(
             // Something nearer standing at the end (a wall, the rail's own post).
             Sample::Off(Some(q)) if (q - last).dot(&outward).abs() <= ABUTS_M => return observed(last, farthest),
             Sample::Off(Some(_)) => return EndSeen::Cut,
-            // Off the line's depth only beside it, and no reading on it: empty space
-            // seen past a thin edge's end, or its pixels lost. Nothing is known.
-            Sample::Off(None) => {
-                missing += WALK_STEP_M;
-                if missing >= MAX_MISSING_M {
-                    return EndSeen::Cut;
-                }
-            }
         }
     }
     EndSeen::Cut
