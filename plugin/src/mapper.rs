@@ -488,7 +488,8 @@ impl StairwayMapper {
                 .filter(|(_, f)| (*f - z).abs() < merge)
                 .map(|(i, _)| i)
         };
-        self.stairways()
+        let mut portals: Vec<Portal> = self
+            .stairways()
             .into_iter()
             .filter_map(|m| {
                 let bottom = nearest(m.bottom_m[2]);
@@ -504,7 +505,9 @@ impl StairwayMapper {
                 }
                 Some(portal)
             })
-            .collect()
+            .collect();
+        join_landings(&mut portals);
+        portals
     }
 
     /// The first floor above a partly seen flight, and where the flight,
@@ -563,6 +566,25 @@ impl StairwayMapper {
             }
         }
         grids
+    }
+}
+
+/// Joins each flight to the one that carries it on past a landing
+/// ([`Portal::continues_into`]): a flight with a landing part-way is often
+/// modelled as two (one inclined plane fits neither whole), its landing
+/// then a floor of its own, too small to drive across from the one
+/// flight's head to the other's foot. The planner crosses it as one.
+fn join_landings(portals: &mut Vec<Portal>) {
+    let mut i = 0;
+    while i < portals.len() {
+        let Some(j) = (0..portals.len()).find(|&j| j != i && portals[i].continues_into(&portals[j])) else {
+            i += 1;
+            continue;
+        };
+        let upper = portals.remove(j);
+        let lower = if j < i { i - 1 } else { i };
+        portals[lower] = portals[lower].joined(&upper);
+        i = lower;
     }
 }
 
