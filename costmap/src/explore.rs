@@ -1,7 +1,7 @@
 //! The exploration policy: which goal a robot that maps as it goes should
 //! drive to next, on the maps it has made so far.
 //!
-//! Candidates are of three kinds, each with a gain and the cost of getting
+//! Candidates are of four kinds, each with a gain and the cost of getting
 //! there over the multi-floor graph (stairways included, at their verdicts'
 //! costs):
 //! - a frontier cluster on a mapped floor (known free cells beside unknown
@@ -10,7 +10,11 @@
 //!   worth [`ExploreConfig::new_floor_gain_m`];
 //! - a stairway not yet seen whole (its head, its foot or a side missing),
 //!   worth [`ExploreConfig::inspect_gain_m`]: the robot goes to look at it
-//!   from its foot, or from its head, before its verdict is trusted.
+//!   from its foot, or from its head, before its verdict is trusted;
+//! - for a robot that may descend, the edge of a drop that no known
+//!   stairway explains, worth [`ExploreConfig::inspect_gain_m`]: a flight
+//!   going down shows first as a drop at its head, and its steps only to a
+//!   camera at the edge looking down.
 //!
 //! The utility of a candidate is its gain less `travel_weight` times its
 //! cost; the best one is the goal. A place the robot has gone for
@@ -74,6 +78,12 @@ pub enum ExploreTarget {
         /// The stairway's id.
         stairway: usize,
     },
+    /// A look down over the edge of a drop no known stairway explains:
+    /// a flight going down shows first as a drop at its head.
+    Overlook {
+        /// The edge's length \[m\].
+        length_m: f64,
+    },
 }
 
 /// The goal the explorer chose.
@@ -97,12 +107,13 @@ pub struct Explorer {
     config: ExploreConfig,
     tries: Vec<(Waypoint, u32)>,
     inspected: Vec<usize>,
+    overlooked: Vec<Waypoint>,
 }
 
 impl Explorer {
     /// An explorer that has tried nothing yet.
     pub fn new(config: ExploreConfig) -> Self {
-        Self { config, tries: Vec::new(), inspected: Vec::new() }
+        Self { config, tries: Vec::new(), inspected: Vec::new(), overlooked: Vec::new() }
     }
 
     /// Its configuration.
@@ -114,8 +125,10 @@ impl Explorer {
     /// place tried `give_up_after` times is given up; a stairway looked at
     /// is not inspected again.
     pub fn tried(&mut self, goal: &ExploreGoal) {
-        if let ExploreTarget::Inspect { stairway } = goal.target {
-            self.inspected.push(stairway);
+        match goal.target {
+            ExploreTarget::Inspect { stairway } => self.inspected.push(stairway),
+            ExploreTarget::Overlook { .. } => self.overlooked.push(goal.goal),
+            _ => {}
         }
         let same = self.config.same_place_m;
         match self.tries.iter_mut().find(|(w, _)| near(w, &goal.goal, same)) {
@@ -152,6 +165,9 @@ impl Explorer {
             let length_m = f.cells as f64 * planner.resolution_m(f.floor);
             consider(length_m - c.travel_weight * cost, node, ExploreTarget::Frontier { length_m }, f.centroid_m);
         }
+        if planner.robot().may_descend {
+            self.consider_overlooks(planner, &costs, &mut consider);
+        }
         for slot in planner.portals() {
             let p = &slot.portal;
             let (foot, head) = (slot.foot_node(), slot.head_node());
@@ -174,6 +190,34 @@ impl Explorer {
             let goal = planner.waypoint_of(node);
             ExploreGoal { target, goal, look_at_m, utility, plan }
         }))
+    }
+
+    /// Offers a look down from each drop edge that no known flight explains
+    /// (none runs within a metre of it) and that it has not looked down from yet.
+    fn consider_overlooks(
+        &self,
+        planner: &FloorPlanner,
+        costs: &[f64],
+        consider: &mut impl FnMut(f64, usize, ExploreTarget, [f64; 2]),
+    ) {
+        let c = &self.config;
+        for edge in planner.drop_edges(c.min_frontier_cells) {
+            let explained = planner.portals().iter().any(|s| beside_flight(&s.portal, edge.centroid_m));
+            let Some((cost, node)) = planner.cheapest_cell(&edge, costs).filter(|r| r.0.is_finite()) else {
+                continue;
+            };
+            let at = planner.waypoint_of(node);
+            if explained || self.overlooked.iter().any(|w| near(w, &at, 2.0 * c.same_place_m)) || self.given_up(&at) {
+                continue;
+            }
+            let length_m = edge.cells as f64 * planner.resolution_m(edge.floor);
+            consider(
+                c.inspect_gain_m - c.travel_weight * cost,
+                node,
+                ExploreTarget::Overlook { length_m },
+                edge.centroid_m,
+            );
+        }
     }
 
     /// Offers a look at `p` from `node` when it has not been seen whole nor looked at yet.
@@ -201,6 +245,18 @@ impl Explorer {
             middle,
         );
     }
+}
+
+/// Whether `xy` lies within a metre of the flight of `p` (its foot, its
+/// head, or the well beside it), so that a drop there is the flight's own.
+fn beside_flight(p: &Portal, xy: [f64; 2]) -> bool {
+    const BESIDE_M: f64 = 1.0;
+    let (a, b) = ([p.bottom_m[0], p.bottom_m[1]], [p.top_m[0], p.top_m[1]]);
+    let (ux, uy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = (ux * ux + uy * uy).max(1e-9);
+    let t = (((xy[0] - a[0]) * ux + (xy[1] - a[1]) * uy) / len2).clamp(0.0, 1.0);
+    let d = (xy[0] - a[0] - t * ux).hypot(xy[1] - a[1] - t * uy);
+    d <= p.width_m / 2.0 + BESIDE_M
 }
 
 fn near(a: &Waypoint, b: &Waypoint, within: f64) -> bool {

@@ -51,10 +51,26 @@ pub struct FrontierGoal {
 
 /// The frontiers of one floor with at least `min_cells` cells.
 pub fn frontiers(grid: &OccupancyGrid, floor: usize, min_cells: usize) -> Vec<Frontier> {
+    edges(grid, floor, min_cells, |c| c == Occupancy::Unknown)
+}
+
+/// A drop is worth a look down from its edge when it is at least this deep \[cm\]: a riser is
+/// 10-20 cm, a drop shallower than that is the floor's own unevenness.
+pub const OVERLOOK_MIN_DROP_CM: u16 = 10;
+
+/// The edges of one floor's drops, as frontiers (free cells beside a drop of
+/// at least [`OVERLOOK_MIN_DROP_CM`]), with at least `min_cells` cells: where
+/// a robot goes to look down for a flight seen only from its head.
+pub fn drop_edges(grid: &OccupancyGrid, floor: usize, min_cells: usize) -> Vec<Frontier> {
+    edges(grid, floor, min_cells, |c| matches!(c, Occupancy::Drop(cm) if cm >= OVERLOOK_MIN_DROP_CM))
+}
+
+/// The connected runs of free cells beside a cell that is `beyond`.
+fn edges(grid: &OccupancyGrid, floor: usize, min_cells: usize, beyond: impl Fn(Occupancy) -> bool) -> Vec<Frontier> {
     let g = grid.geometry;
     let neighbours = |i: usize| crate::graph::neighbours(g, i).map(|(j, _)| j);
     let is_frontier: Vec<bool> = (0..g.len())
-        .map(|i| grid.cells[i] == Occupancy::Free && neighbours(i).any(|j| grid.cells[j] == Occupancy::Unknown))
+        .map(|i| grid.cells[i] == Occupancy::Free && neighbours(i).any(|j| beyond(grid.cells[j])))
         .collect();
     let mut seen = vec![false; g.len()];
     let mut out = Vec::new();
@@ -96,6 +112,11 @@ impl FloorPlanner {
     /// Every floor's frontiers with at least `min_cells` cells.
     pub fn frontiers(&self, min_cells: usize) -> Vec<Frontier> {
         (0..self.floor_count()).filter_map(|f| self.grid(f).map(|g| frontiers(g, f, min_cells))).flatten().collect()
+    }
+
+    /// Every floor's drop edges ([`drop_edges`]) with at least `min_cells` cells.
+    pub fn drop_edges(&self, min_cells: usize) -> Vec<Frontier> {
+        (0..self.floor_count()).filter_map(|f| self.grid(f).map(|g| drop_edges(g, f, min_cells))).flatten().collect()
     }
 
     /// The frontier (or unexplored floor above a usable stairway) that is

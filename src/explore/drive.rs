@@ -21,6 +21,9 @@ const DRIVE_WHILE_OFF_RAD: f64 = 0.6;
 /// On a flight it moves at this fraction of its floor speed.
 const STAIR_SPEED_FRACTION: f64 = 0.5;
 
+/// Off a flight, the robot walks on at most this far to clear the step it left \[m\].
+const STEP_OFF_M: f64 = 0.6;
+
 /// A true flight lies under a portal when its entry is this close to the robot \[m\].
 const FLIGHT_NEAR_M: f64 = 2.0;
 
@@ -92,6 +95,24 @@ impl Driver<'_> {
         self.step(forward, turn, 0.0, 0.0);
     }
 
+    /// Walks on, off the last step, until its body clears the flight's
+    /// riser (the true world's free space keeps its radius off every solid),
+    /// at most [`STEP_OFF_M`]: a robot at a flight's very foot or head stands
+    /// against the step it left.
+    fn step_off(&mut self) {
+        let dt = 1.0 / self.setup.frame_rate_hz;
+        let stride = self.setup.robot.speed_m_s * dt;
+        let mut walked = 0.0;
+        while walked < STEP_OFF_M {
+            let t = self.robot.truth();
+            if self.world.floor_at(t.z).is_none_or(|f| self.world.free(f, [t.x, t.y])) {
+                break;
+            }
+            self.step(stride, 0.0, 0.0, 0.0);
+            walked += stride;
+        }
+    }
+
     /// Rides the true flight under `portal`, up or down, from wherever the
     /// robot stands near its entry; false when no true flight is there.
     pub(super) fn ride(&mut self, portal: &Portal, up: bool) -> bool {
@@ -134,6 +155,7 @@ impl Driver<'_> {
             self.step(run / steps as f64, 0.0, rise / steps as f64, pitch);
         }
         self.step(0.0, 0.0, 0.0, 0.0);
+        self.step_off();
         self.rides.push((flight.name.clone(), up));
         true
     }

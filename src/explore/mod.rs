@@ -22,7 +22,9 @@ use nalgebra::Isometry3;
 use stairway_costmap::{
     ExploreConfig, ExploreGoal, ExploreTarget, Explorer, FloorPlanner, RobotProfile, VerdictConfig, Waypoint,
 };
-use stairway_plugin::{AlignConfig, MapperConfig, OccupancyGrid, PinholeCamera, StairwayMapper, WallField, WallScan};
+use stairway_plugin::{
+    AlignConfig, MapperConfig, OccupancyGrid, PinholeCamera, Portal, StairwayMapper, WallField, WallScan,
+};
 use stairway_sim::building::Building;
 use stairway_sim::noise::NoiseConfig;
 use stairway_sim::odometry::OdometryConfig;
@@ -40,6 +42,14 @@ const STANDING_SEARCH_M: f64 = 1.0;
 /// Kinect's floor, from where the lowest image row meets it (1.1 m for a
 /// camera 0.45 m up) to where its readings grow coarse.
 const ORACLE_VIEW_M: f64 = 2.5;
+
+/// Looking down over a drop, the robot pitches its body this far nose down \[deg\]: a
+/// camera must look down steeper than a flight (20-45 deg) to see its treads from the head.
+const LOOK_DOWN_DEG: f64 = 30.0;
+
+/// Looking down, it sweeps this far either side of the drop \[deg\]: a level Kinect sees
+/// 29 deg either side, so the sweep covers about 130 deg of the edge.
+const LOOK_DOWN_SWEEP_DEG: f64 = 35.0;
 
 /// How the robot chooses where to go.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -278,11 +288,30 @@ impl Driver<'_> {
         self.turn_by(wrap(want - o.yaw));
     }
 
+    /// Looks down over a drop towards `xy`: faces it, pitches its body
+    /// [`LOOK_DOWN_DEG`] nose down, sweeps [`LOOK_DOWN_SWEEP_DEG`] either
+    /// way, and stands level again, frames running.
+    fn look_down(&mut self, xy: [f64; 2]) {
+        self.look_at(xy);
+        let pitch = -LOOK_DOWN_DEG.to_radians();
+        let rate = self.setup.robot.turn_rate_deg_s.to_radians() / self.setup.frame_rate_hz;
+        let sweep = LOOK_DOWN_SWEEP_DEG.to_radians();
+        for turn in [sweep, -2.0 * sweep, sweep] {
+            let steps = (turn.abs() / rate).ceil().max(1.0) as usize;
+            for _ in 0..steps {
+                self.step(0.0, turn / steps as f64, 0.0, pitch);
+            }
+        }
+        self.step(0.0, 0.0, 0.0, 0.0);
+    }
+
     /// The explorer's run (or the flat one's): a goal on the maps made so
     /// far every `replan_s` or on arrival, until none is left or time is up.
     fn explore(&mut self, progress: &mut dyn FnMut(f64, f64)) -> Result<()> {
         let mut looked_around_at = Some(self.pose());
         let mut explorer = Explorer::new(self.setup.explore.clone());
+        // The flight it last rode, and which way: the way back from where it leads nowhere.
+        let mut came_by: Option<(Portal, bool)> = None;
         while self.robot.time_s() < self.setup.max_time_s {
             let grids = self.mapper.floor_grids();
             self.log_coverage(&grids, progress);
@@ -290,7 +319,12 @@ impl Driver<'_> {
                 // Nothing from here: on a floor just arrived at, or boxed in by what it has not
                 // seen yet. One look around where it stands, then it stops if still nothing.
                 if looked_around_at.is_some_and(|p: BasePose| (p.x - self.pose().x).hypot(p.y - self.pose().y) < 0.5) {
-                    break;
+                    // Off a flight onto a landing its maps hold no floor to stand on (a locked
+                    // door at the top, say): back down (or up) the way it came, once.
+                    match came_by.take() {
+                        Some((portal, up)) if self.ride(&portal, !up) => continue,
+                        _ => break,
+                    }
                 }
                 looked_around_at = Some(self.pose());
                 self.turn_by(std::f64::consts::TAU);
@@ -303,7 +337,10 @@ impl Driver<'_> {
                     // At the foot (or the head): the floor beyond is the goal.
                     let portal =
                         planner.portals().iter().find(|s| s.portal.stairway == stairway).map(|s| s.portal.clone());
-                    self.stuck = !portal.is_some_and(|p| self.ride(&p, up));
+                    self.stuck = !portal.as_ref().is_some_and(|p| self.ride(p, up));
+                    came_by = portal.filter(|_| !self.stuck).map(|p| (p, up));
+                } else if let ExploreTarget::Overlook { .. } = goal.target {
+                    self.look_down(goal.look_at_m);
                 } else {
                     self.look_at(goal.look_at_m);
                 }

@@ -222,3 +222,41 @@ fn the_view_tour_sees_every_reachable_cell_of_both_floors_and_none_beyond() {
     let climbs = tour.windows(2).filter(|p| p[0].floor != p[1].floor).count();
     assert_eq!(climbs, 1, "{tour:?}");
 }
+
+#[test]
+fn a_robot_that_may_descend_goes_to_look_over_a_drop_no_flight_explains() {
+    use crate::explore::{ExploreConfig, ExploreTarget, Explorer};
+    // A known 10 x 5 m floor whose last 2 m fall away 40 cm: no frontier is left.
+    let mut cells = vec![Occupancy::Free; 200];
+    for row in 0..10 {
+        for col in 16..20 {
+            cells[row * 20 + col] = Occupancy::Drop(40);
+        }
+    }
+    let grids = || vec![floor(20, 10, 0.0, cells.clone())];
+    let from = Waypoint { floor: 0, xy_m: [1.0, 2.5] };
+    let next = |planner: &mut FloorPlanner, explorer: &mut Explorer| explorer.next(planner, from).unwrap();
+
+    let mut planner = FloorPlanner::new(grids(), vec![], robot(0.2, true), VerdictConfig::default()).unwrap();
+    let mut explorer = Explorer::new(ExploreConfig::default());
+    let goal = next(&mut planner, &mut explorer).expect("a look over the edge");
+    let ExploreTarget::Overlook { length_m } = goal.target else { panic!("{goal:?}") };
+    assert!((length_m - 5.0).abs() < 1e-9, "the edge runs the floor's 5 m: {length_m}");
+    assert!((goal.goal.xy_m[0] - 7.75).abs() < 1e-9 && goal.plan.reachable, "{goal:?}");
+    assert!(goal.look_at_m[0] > 7.5, "it looks towards the drop: {goal:?}");
+    // Looked over once, the edge is done.
+    explorer.tried(&goal);
+    assert_eq!(next(&mut planner, &mut explorer), None);
+
+    // A robot that never descends has no reason to look.
+    let mut planner = FloorPlanner::new(grids(), vec![], robot(0.2, false), VerdictConfig::default()).unwrap();
+    assert_eq!(next(&mut planner, &mut Explorer::new(ExploreConfig::default())), None);
+
+    // A flight whose head is that edge explains the drop: the goal is the floor below, not a look.
+    let mut down = portal(0, 0, [9.5, 2.5], [7.8, 2.5], 0.15);
+    down.bottom_floor = None;
+    (down.bottom_m[2], down.top_m[2]) = (-3.0, 0.0);
+    let mut planner = FloorPlanner::new(grids(), vec![down], robot(0.2, true), VerdictConfig::default()).unwrap();
+    let goal = next(&mut planner, &mut Explorer::new(ExploreConfig::default())).expect("the floor below");
+    assert!(matches!(goal.target, ExploreTarget::NewFloor { up: false, .. }), "{goal:?}");
+}
