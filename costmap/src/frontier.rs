@@ -51,27 +51,47 @@ pub struct FrontierGoal {
 
 /// The frontiers of one floor with at least `min_cells` cells.
 pub fn frontiers(grid: &OccupancyGrid, floor: usize, min_cells: usize) -> Vec<Frontier> {
-    edges(grid, floor, min_cells, |c| c == Occupancy::Unknown)
+    edges(grid, floor, min_cells, |j| grid.cells[j] == Occupancy::Unknown)
 }
 
 /// A drop is worth a look down from its edge when it is at least this deep \[cm\]: a riser is
 /// 10-20 cm, a drop shallower than that is the floor's own unevenness.
 pub const OVERLOOK_MIN_DROP_CM: u16 = 10;
 
+/// How wide a strip of unknown cells may part a drop from the free floor
+/// and still leave the free cells its edge \[m\]: the floor at a drop's lip is
+/// seen at a grazing angle, or not at all, so the cells just short of it
+/// often stay unknown.
+pub const OVERLOOK_LIP_M: f64 = 0.15;
+
 /// The edges of one floor's drops, as frontiers (free cells beside a drop of
-/// at least [`OVERLOOK_MIN_DROP_CM`]), with at least `min_cells` cells: where
-/// a robot goes to look down for a flight seen only from its head.
+/// at least [`OVERLOOK_MIN_DROP_CM`], or beside unknown cells within
+/// [`OVERLOOK_LIP_M`] of one), with at least `min_cells` cells: where a
+/// robot goes to look down for a flight seen only from its head.
 pub fn drop_edges(grid: &OccupancyGrid, floor: usize, min_cells: usize) -> Vec<Frontier> {
-    edges(grid, floor, min_cells, |c| matches!(c, Occupancy::Drop(cm) if cm >= OVERLOOK_MIN_DROP_CM))
+    let g = grid.geometry;
+    let mut beyond: Vec<bool> =
+        grid.cells.iter().map(|&c| matches!(c, Occupancy::Drop(cm) if cm >= OVERLOOK_MIN_DROP_CM)).collect();
+    // Grow the drops through unknown cells, one cell a pass, out to the lip's width.
+    for _ in 0..(OVERLOOK_LIP_M / g.resolution_m).round() as usize {
+        let grown: Vec<usize> = (0..g.len())
+            .filter(|&i| {
+                !beyond[i]
+                    && grid.cells[i] == Occupancy::Unknown
+                    && crate::graph::neighbours(g, i).any(|(j, _)| beyond[j])
+            })
+            .collect();
+        grown.iter().for_each(|&i| beyond[i] = true);
+    }
+    edges(grid, floor, min_cells, |j| beyond[j])
 }
 
 /// The connected runs of free cells beside a cell that is `beyond`.
-fn edges(grid: &OccupancyGrid, floor: usize, min_cells: usize, beyond: impl Fn(Occupancy) -> bool) -> Vec<Frontier> {
+fn edges(grid: &OccupancyGrid, floor: usize, min_cells: usize, beyond: impl Fn(usize) -> bool) -> Vec<Frontier> {
     let g = grid.geometry;
     let neighbours = |i: usize| crate::graph::neighbours(g, i).map(|(j, _)| j);
-    let is_frontier: Vec<bool> = (0..g.len())
-        .map(|i| grid.cells[i] == Occupancy::Free && neighbours(i).any(|j| beyond(grid.cells[j])))
-        .collect();
+    let is_frontier: Vec<bool> =
+        (0..g.len()).map(|i| grid.cells[i] == Occupancy::Free && neighbours(i).any(&beyond)).collect();
     let mut seen = vec![false; g.len()];
     let mut out = Vec::new();
     for start in 0..g.len() {

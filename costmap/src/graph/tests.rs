@@ -260,3 +260,38 @@ fn a_robot_that_may_descend_goes_to_look_over_a_drop_no_flight_explains() {
     let goal = next(&mut planner, &mut Explorer::new(ExploreConfig::default())).expect("the floor below");
     assert!(matches!(goal.target, ExploreTarget::NewFloor { up: false, .. }), "{goal:?}");
 }
+
+#[test]
+fn an_unseen_lip_between_the_floor_and_a_drop_still_makes_its_edge() {
+    use crate::explore::{ExploreConfig, ExploreTarget, Explorer};
+    // As above, but the floor's last 0.5 m before the drop was never seen: its cells are
+    // unknown. That strip is no wider than the lip, so the edge is still worth a look
+    // down, and it is worth more than the strip as a frontier.
+    let mut cells = vec![Occupancy::Free; 200];
+    for row in 0..10 {
+        cells[row * 20 + 15] = Occupancy::Unknown;
+        for col in 16..20 {
+            cells[row * 20 + col] = Occupancy::Drop(40);
+        }
+    }
+    let fine = |cells: Vec<Occupancy>| {
+        let mut grid = floor(20, 10, 0.0, cells);
+        grid.geometry.resolution_m = crate::frontier::OVERLOOK_LIP_M;
+        grid
+    };
+    let edges = crate::frontier::drop_edges(&fine(cells.clone()), 0, 1);
+    assert_eq!(edges.iter().map(|e| e.cells).sum::<usize>(), 10, "{edges:?}");
+    // Two unknown cells are wider than the lip: the free cells are a frontier only.
+    let mut wide = cells.clone();
+    (0..10).for_each(|row| wide[row * 20 + 14] = Occupancy::Unknown);
+    assert!(crate::frontier::drop_edges(&fine(wide), 0, 1).is_empty());
+
+    let from = Waypoint { floor: 0, xy_m: [0.3, 0.75] };
+    let mut planner = FloorPlanner::new(vec![fine(cells)], vec![], robot(0.1, true), VerdictConfig::default()).unwrap();
+    let mut explorer = Explorer::new(ExploreConfig::default());
+    let goal = explorer.next(&mut planner, from).unwrap().expect("a goal");
+    assert!(matches!(goal.target, ExploreTarget::Overlook { .. }), "{goal:?}");
+    explorer.tried(&goal);
+    let goal = explorer.next(&mut planner, from).unwrap().expect("the strip's frontier");
+    assert!(matches!(goal.target, ExploreTarget::Frontier { .. }), "{goal:?}");
+}
