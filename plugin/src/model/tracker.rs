@@ -1,0 +1,246 @@
+//! The tracker: each observation joins the stairway it lies near, or
+//! starts one; stairways that come to lie together are merged.
+
+use super::*;
+
+/// A tracker's stairways with their aggregates, as stored.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrackerState {
+    /// The next stairway's id.
+    pub next_id: usize,
+    /// Every tracked stairway.
+    pub stairways: Vec<Stairway>,
+}
+
+/// Turns detector observations and camera poses into stairway models.
+#[derive(Clone, Debug)]
+pub struct StairwayTracker {
+    config: ModelConfig,
+    next_id: usize,
+    stairways: Vec<Stairway>,
+}
+
+impl StairwayTracker {
+    /// A tracker with `config`, checked.
+    pub fn new(config: ModelConfig) -> Result<Self, ModelConfigError> {
+        config.validate()?;
+        Ok(Self { config, next_id: 0, stairways: Vec::new() })
+    }
+
+    /// The config.
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// Everything tracked, aggregates included, to be stored and restored
+    /// with [`StairwayTracker::restore`].
+    pub fn state(&self) -> TrackerState {
+        TrackerState { next_id: self.next_id, stairways: self.stairways.clone() }
+    }
+
+    /// A tracker with `config` holding a stored [`TrackerState`]; a state
+    /// whose aggregates are on another voxel size, or whose ids collide,
+    /// is refused.
+    pub fn restore(config: ModelConfig, state: TrackerState) -> Result<Self, String> {
+        config.validate().map_err(|e| e.to_string())?;
+        let bad = |message: String| message;
+        if let Some(s) = state.stairways.iter().find(|s| (s.grid.size_m() - config.voxel_m).abs() > 1e-12) {
+            return Err(bad(format!(
+                "stored stairway {} is on {} m voxels, the config says {} m",
+                s.id,
+                s.grid.size_m(),
+                config.voxel_m
+            )));
+        }
+        let mut ids: Vec<usize> = state.stairways.iter().map(|s| s.id).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        if ids.len() != state.stairways.len() || ids.last().is_some_and(|&i| i >= state.next_id) {
+            return Err(bad("stored stairway ids collide or run past next_id".into()));
+        }
+        Ok(Self { config, next_id: state.next_id, stairways: state.stairways })
+    }
+
+    /// Adds one frame's observation, seen with the camera at
+    /// `map_from_camera` while the robot stood on the floor at height
+    /// `floor_z_m` (the bottom of an ascending flight). Returns the id of the
+    /// stairway it joined or started. Refits that stairway every
+    /// `refit_every` observations.
+    pub fn observe(
+        &mut self,
+        observation: &EdgeObservation,
+        map_from_camera: &Isometry3<f64>,
+        floor_z_m: f64,
+    ) -> usize {
+        let centroid = map_from_camera * observation.centroid_in_camera();
+        let join = self.config.join_distance_m;
+        let nearest = self
+            .stairways
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (i, (s.tracked_centroid() - centroid).norm()))
+            .filter(|&(i, d)| d <= join || self.stairways[i].model.as_ref().is_some_and(|m| m.over_flight(&centroid)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i);
+        let index = match nearest {
+            Some(i) => i,
+            None => {
+                self.stairways.push(Stairway::new(self.next_id, self.config.voxel_m));
+                self.next_id += 1;
+                self.stairways.len() - 1
+            }
+        };
+        let s = &mut self.stairways[index];
+        let mut points: Vec<Point3<f64>> = observation.points_in_camera.iter().map(|p| map_from_camera * p).collect();
+        if self.config.register_observations {
+            if let Some(model) = s.model.as_ref() {
+                register_to_lattice(model, model.bottom_m[2], &mut points, self.config.nosing_window_m);
+            }
+        }
+        s.grid.insert(points);
+        // Seen from above when the edges lie below the robot's floor: it stands at the head.
+        let from_above = centroid.z < floor_z_m;
+        // The step edges stand a riser or more above the floor at the foot, and
+        // at most at the floor at the head (its edge is the top nosing).
+        let band = if from_above {
+            (f64::NEG_INFINITY, floor_z_m + self.config.min_edge_height_m)
+        } else {
+            (floor_z_m + self.config.min_edge_height_m, f64::INFINITY)
+        };
+        let on_flight = |[a, b]: &[Point3<f64>; 2]| (band.0..=band.1).contains(&((a.z + b.z) / 2.0));
+        // The observation's longest edge, across the map's XY plane.
+        let longest = observation
+            .lines
+            .iter()
+            .map(|l| l.ends_in_camera.map(|p| map_from_camera * p))
+            .filter(on_flight)
+            .map(|[a, b]| (a.x - b.x).hypot(a.y - b.y))
+            .fold(0.0, f64::max);
+        s.lengths.add(longest);
+        s.extent.add(observation, map_from_camera, (floor_z_m, from_above), band);
+        s.observations += 1;
+        s.since_refit += 1;
+        s.centroid_sum += centroid.coords;
+        if from_above {
+            s.head_sum += floor_z_m;
+            s.above += 1;
+        } else {
+            s.floor_sum += floor_z_m;
+        }
+        let id = s.id;
+        if s.since_refit >= self.config.refit_every {
+            self.refit(index);
+            self.merge_overlapping();
+        }
+        id
+    }
+
+    /// Refits every stairway that has observations since its last refit (at the end of a run).
+    pub fn refit_all(&mut self) {
+        for i in 0..self.stairways.len() {
+            if self.stairways[i].since_refit > 0 {
+                self.refit(i);
+            }
+        }
+        self.merge_overlapping();
+    }
+
+    /// Every tracked stairway, reported or not.
+    pub fn tracked(&self) -> &[Stairway] {
+        &self.stairways
+    }
+
+    /// The models of the stairways with enough observations.
+    pub fn stairways(&self) -> Vec<&StairwayModel> {
+        self.stairways
+            .iter()
+            .filter(|s| s.observations >= self.config.min_observations)
+            .filter_map(|s| s.model.as_ref())
+            .collect()
+    }
+
+    fn refit(&mut self, index: usize) {
+        let config = self.config.clone();
+        let s = &mut self.stairways[index];
+        s.since_refit = 0;
+        if config.prune_after_observations > 0 {
+            s.grid.prune(u32::try_from(config.prune_after_observations).unwrap_or(u32::MAX));
+        }
+        let fitted = fit_model(&s.grid, s.floors(), &config, s.id as u64);
+        let Some(mut model) = fitted else { return };
+        model.seen = s.extent.seen(&model);
+        model.seen_from = s.seen_from();
+        let whole = (model.seen.sides == 2 && s.extent.whole.len() >= MIN_WIDTH_OBSERVATIONS)
+            .then(|| s.extent.whole.mode_width())
+            .flatten()
+            .map(|w| (w, WidthSource::WholeEdges));
+        let any = (s.lengths.len() >= MIN_WIDTH_OBSERVATIONS)
+            .then(|| s.lengths.mode_width())
+            .flatten()
+            .map(|w| (w, WidthSource::EdgeLengths));
+        if let Some(((w, se), source)) = whole.or(any) {
+            model.size_m.width = w;
+            model.std_error.width_m = se;
+            model.width_source = source;
+        }
+        // Both sides count only where edges seen whole give the width: with
+        // fewer of them the width is the lower bound that one side promises.
+        if model.width_source != WidthSource::WholeEdges {
+            model.seen.sides = model.seen.sides.min(1);
+        }
+        model.id = s.id;
+        model.observations = s.observations;
+        s.history.push(model.parameters());
+        let n = config.converge_refits.max(1);
+        // Only the last n refits are ever read: the history keeps no more.
+        let excess = s.history.len().saturating_sub(n);
+        s.history.drain(..excess);
+        let recent = &s.history[..];
+        let spread = |value: fn(&Parameters) -> f64| {
+            let (lo, hi) =
+                recent.iter().map(value).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+            hi - lo
+        };
+        model.converged = recent.len() >= n
+            && spread(|p| p.step_height_m) <= config.converge_step_m
+            && spread(|p| p.step_depth_m) <= config.converge_step_m
+            && spread(|p| p.width_m) <= config.converge_width_m
+            && spread(|p| p.pitch_deg) <= config.converge_pitch_deg;
+        s.model = Some(model);
+    }
+
+    /// Merges stairways whose models lie within the join distance of each other.
+    fn merge_overlapping(&mut self) {
+        loop {
+            let mut pair = None;
+            'search: for i in 0..self.stairways.len() {
+                for j in i + 1..self.stairways.len() {
+                    let (a, b) = (&self.stairways[i], &self.stairways[j]);
+                    let (Some(ma), Some(mb)) = (&a.model, &b.model) else { continue };
+                    let (ca, cb) = (a.tracked_centroid(), b.tracked_centroid());
+                    // One flight seen from both ends: each model over the other's
+                    // part, rising the same way.
+                    let same_way = (ma.yaw_rad - mb.yaw_rad).cos() > 20f64.to_radians().cos();
+                    let over = same_way && (ma.over_flight(&cb) || mb.over_flight(&ca));
+                    if (ca - cb).norm() <= self.config.join_distance_m || over {
+                        pair = Some((i, j));
+                        break 'search;
+                    }
+                }
+            }
+            let Some((i, j)) = pair else { return };
+            let absorbed = self.stairways.remove(j);
+            let keep = &mut self.stairways[i];
+            keep.grid.absorb(&absorbed.grid);
+            keep.observations += absorbed.observations;
+            keep.centroid_sum += absorbed.centroid_sum;
+            keep.floor_sum += absorbed.floor_sum;
+            keep.head_sum += absorbed.head_sum;
+            keep.above += absorbed.above;
+            keep.lengths.absorb(&absorbed.lengths);
+            keep.extent.absorb(&absorbed.extent);
+            keep.history.clear();
+            self.refit(i);
+        }
+    }
+}
