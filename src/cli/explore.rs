@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use stairway::explore::{explore, ExploreSetup, Policy};
+use stairway::explore::{explore, ExploreReport, ExploreSetup, Policy};
 use stairway_costmap::{RobotProfile, Waypoint};
 use stairway_sim::building::SurveyedMap;
 
@@ -89,7 +89,13 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         println!("{json}");
         return Ok(());
     }
-    let r = &run.report;
+    print_summary(&run.report);
+    println!("report: {}; also: {}", path.display(), pictures.join(", "));
+    Ok(())
+}
+
+/// The run's summary on the terminal: the robot, each floor's coverage, each stairway.
+fn print_summary(r: &ExploreReport) {
     println!(
         "{} ({:?}): {:.0} s simulated in {:.1} s, {:.1} m driven, ended {:.2} m from where it believed ({} alignments)",
         r.robots[0].robot,
@@ -132,8 +138,6 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
             if refused.is_empty() { String::new() } else { format!(", refused: {refused}") }
         );
     }
-    println!("report: {}; also: {}", path.display(), pictures.join(", "));
-    Ok(())
 }
 
 /// Floor colours of the coverage chart, lowest floor first.
