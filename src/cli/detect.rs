@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use serde_json::json;
 use stairway::input::tum::TumRecording;
 use stairway::output::draw;
-use stairway_plugin::{simd, DetectorConfig, SimdPath, StairEdgeDetector};
+use stairway_plugin::{simd, DetectorConfig, EdgeObservation, SimdPath, StairEdgeDetector};
 
 #[derive(clap::Args)]
 pub struct DetectArgs {
@@ -41,14 +41,7 @@ pub fn run(args: &DetectArgs) -> Result<()> {
         simd::force(path)?;
     }
     let rec = TumRecording::open(&args.recording)?;
-    let config = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-            toml::from_str(&text).with_context(|| format!("{}: not a detector config", path.display()))?
-        }
-        None => DetectorConfig::default(),
-    };
-    let mut detector = StairEdgeDetector::new(config)?;
+    let mut detector = StairEdgeDetector::new(load_config(args.config.as_deref())?)?;
     detector.keep_stages(args.out.is_some());
     let camera = rec.intrinsics.camera;
     // Gravity from the odometry when the recording has it, else from the
@@ -78,22 +71,9 @@ pub fn run(args: &DetectArgs) -> Result<()> {
             };
             println!("frame {k:5} {:.6}: {seen}", frame.stamp_s);
         }
-        // Each edge: its length and what each end met (see `stairway_plugin::detect::extent`).
-        let lines: Vec<_> = found
-            .iter()
-            .flat_map(|o| &o.lines)
-            .map(|l| {
-                let [a, b] = l.ends_in_camera;
-                let ends = l.ends_seen.map(|e| if e.point().is_some() { "observed" } else { "cut" });
-                json!({
-                    "ends_in_camera_m": [[a.x, a.y, a.z], [b.x, b.y, b.z]],
-                    "length_m": (b - a).norm(), "ends": ends, "whole_m": l.whole().map(|[p, q]| (q - p).norm()),
-                })
-            })
-            .collect();
         per_frame.push(json!({
             "frame": k, "stamp_s": frame.stamp_s, "detected": found.is_some(), "edges": edges, "rejected": why,
-            "lines": lines,
+            "lines": lines_json(found.as_ref()),
         }));
         let chosen = args.frames.as_ref().map_or(k % 30 == 0, |list| list.contains(&k));
         if let Some(dir) = args.out.as_ref().filter(|_| chosen) {
@@ -128,4 +108,30 @@ pub fn run(args: &DetectArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The detector's config: the TOML file at `path`, or the defaults.
+fn load_config(path: Option<&std::path::Path>) -> Result<DetectorConfig> {
+    let Some(path) = path else {
+        return Ok(DetectorConfig::default());
+    };
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("{}: not a detector config", path.display()))
+}
+
+/// Each edge of a detection: its ends, its length and what each end met
+/// (see `stairway_plugin::detect::extent`).
+fn lines_json(found: Option<&EdgeObservation>) -> Vec<serde_json::Value> {
+    found
+        .iter()
+        .flat_map(|o| &o.lines)
+        .map(|l| {
+            let [a, b] = l.ends_in_camera;
+            let ends = l.ends_seen.map(|e| if e.point().is_some() { "observed" } else { "cut" });
+            json!({
+                "ends_in_camera_m": [[a.x, a.y, a.z], [b.x, b.y, b.z]],
+                "length_m": (b - a).norm(), "ends": ends, "whole_m": l.whole().map(|[p, q]| (q - p).norm()),
+            })
+        })
+        .collect()
 }
