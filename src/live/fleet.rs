@@ -276,40 +276,12 @@ impl FleetMap {
     fn fuse(&self, id: usize, group: &[usize]) -> FleetStairway {
         let members: Vec<&Contribution> = group.iter().map(|&i| &self.contributions[i]).collect();
         let reports: Vec<&StairwayReport> = members.iter().map(|c| &c.report).collect();
-        // Means weighted by observations, over some of the reports or all.
-        let mean_over = |from: &[&StairwayReport], f: &dyn Fn(&StairwayReport) -> f64| {
-            let w: f64 = from.iter().map(|r| r.observations.max(1) as f64).sum();
-            from.iter().map(|r| r.observations.max(1) as f64 * f(r)).sum::<f64>() / w
-        };
         let point_over = |from: &[&StairwayReport], f: &dyn Fn(&StairwayReport) -> [f64; 3]| {
-            [0, 1, 2].map(|k| mean_over(from, &|r| f(r)[k]))
+            [0, 1, 2].map(|k| mean_by_observations(from, &|r| f(r)[k]))
         };
-        let by_obs = |f: &dyn Fn(&StairwayReport) -> f64| mean_over(&reports, f);
-        // Inverse-variance weighting. A zero error counts as `floor` (no
-        // estimate is exact); an unknown one as ten times the value, so it
-        // weighs little but still counts when it is all there is.
-        let fused_over = |reports: &[&StairwayReport],
-                          value: &dyn Fn(&StairwayReport) -> f64,
-                          se: &dyn Fn(&StairwayReport) -> f64,
-                          floor: f64| {
-            let (mut sw, mut swx) = (0.0, 0.0);
-            for r in reports {
-                let s = se(r);
-                let s = if s.is_finite() && s > 0.0 {
-                    s
-                } else if s == 0.0 {
-                    floor
-                } else {
-                    10.0 * floor.max(value(r).abs())
-                };
-                let w = 1.0 / (s * s);
-                sw += w;
-                swx += w * value(r);
-            }
-            (swx / sw, (1.0 / sw).sqrt())
-        };
+        let by_obs = |f: &dyn Fn(&StairwayReport) -> f64| mean_by_observations(&reports, f);
         let fused = |value: &dyn Fn(&StairwayReport) -> f64, se: &dyn Fn(&StairwayReport) -> f64, floor: f64| {
-            fused_over(&reports, value, se, floor)
+            inverse_variance_mean(&reports, value, se, floor)
         };
         // A width seen from both sides is a measure; any other is a lower bound, left out when a measure exists.
         let measured: Vec<&StairwayReport> = reports.iter().copied().filter(|r| r.seen.sides == 2).collect();
@@ -321,7 +293,7 @@ impl FleetMap {
         };
         let (h, h_se) = fused(&|r| r.step_height_m, &|r| r.std_error.step_height_m, 1e-3);
         let (d, d_se) = fused(&|r| r.step_depth_m, &|r| r.std_error.step_depth_m, 1e-3);
-        let (w, w_se) = fused_over(widths, &|r| r.size_m.width, &|r| r.std_error.width_m, 5e-3);
+        let (w, w_se) = inverse_variance_mean(widths, &|r| r.size_m.width, &|r| r.std_error.width_m, 5e-3);
         let (p, p_se) = fused(&|r| r.pitch_deg, &|r| r.std_error.pitch_deg, 0.05);
         let point = |f: &dyn Fn(&StairwayReport) -> [f64; 3]| point_over(&reports, f);
         // The mean direction of ascent, weighted by observations.
@@ -374,6 +346,39 @@ impl FleetMap {
             .collect();
         FleetStairway { model, robots }
     }
+}
+
+/// The mean of `f` over `from`, each report weighted by its observations.
+fn mean_by_observations(from: &[&StairwayReport], f: &dyn Fn(&StairwayReport) -> f64) -> f64 {
+    let w: f64 = from.iter().map(|r| r.observations.max(1) as f64).sum();
+    from.iter().map(|r| r.observations.max(1) as f64 * f(r)).sum::<f64>() / w
+}
+
+/// The inverse-variance weighted mean of `value` over `reports` and its
+/// standard error. A zero error counts as `floor` (no estimate is exact); an
+/// unknown one as ten times the value, so it weighs little but still counts
+/// when it is all there is.
+fn inverse_variance_mean(
+    reports: &[&StairwayReport],
+    value: &dyn Fn(&StairwayReport) -> f64,
+    se: &dyn Fn(&StairwayReport) -> f64,
+    floor: f64,
+) -> (f64, f64) {
+    let (mut sw, mut swx) = (0.0, 0.0);
+    for r in reports {
+        let s = se(r);
+        let s = if s.is_finite() && s > 0.0 {
+            s
+        } else if s == 0.0 {
+            floor
+        } else {
+            10.0 * floor.max(value(r).abs())
+        };
+        let w = 1.0 / (s * s);
+        sw += w;
+        swx += w * value(r);
+    }
+    (swx / sw, (1.0 / sw).sqrt())
 }
 
 /// The fleet's stairway array, checked as the fleet checks robots' arrays.
