@@ -134,17 +134,8 @@ fn scene_with_upper(
     let top = f64::from(steps) * rise;
     let far = last + 2.5;
     let half = width / 2.0;
-    let walls_both = sides.walls == Sides::Both;
     let storey = matches!(upper, Upper::Storey { .. });
-    let end_x = if walls_both && !storey { 0.0 } else { far + 1.5 };
-    let mut walls = vec![([-7.0, -4.0], [end_x, -4.0]), ([-7.0, 4.0], [end_x, 4.0]), ([-7.0, -4.0], [-7.0, 4.0])];
-    if walls_both && !storey {
-        let gap = half + 0.12;
-        walls.push(([0.0, -4.0], [0.0, -gap]));
-        walls.push(([0.0, gap], [0.0, 4.0]));
-    } else {
-        walls.push(([end_x, -4.0], [end_x, 4.0]));
-    }
+    let (end_x, walls) = hall_walls(sides.walls == Sides::Both && !storey, half, far);
     let (hall_height, slabs, top_landing) = match upper {
         Upper::Landing => {
             ((top + 2.2).max(3.0), format!("[[{last}, {}, {far}, {}]]", -(half + 0.12), half + 0.12), 2.5)
@@ -208,6 +199,26 @@ top_landing_m = {top_landing}
         }
     }
     text
+}
+
+/// A wall's two ends in the plan \[m\].
+type Wall = ([f64; 2], [f64; 2]);
+
+/// The hall's walls, 8 m wide from x = -7 m, and where they end along x: a
+/// hall walled up to the flight's foot (`walled_foot`, the flight in a
+/// well between its side walls) ends at x = 0 with a gap for the flight;
+/// any other runs on to 1.5 m past `far`.
+fn hall_walls(walled_foot: bool, half_width: f64, far: f64) -> (f64, Vec<Wall>) {
+    let end_x = if walled_foot { 0.0 } else { far + 1.5 };
+    let mut walls = vec![([-7.0, -4.0], [end_x, -4.0]), ([-7.0, 4.0], [end_x, 4.0]), ([-7.0, -4.0], [-7.0, 4.0])];
+    if walled_foot {
+        let gap = half_width + 0.12;
+        walls.push(([0.0, -4.0], [0.0, -gap]));
+        walls.push(([0.0, gap], [0.0, 4.0]));
+    } else {
+        walls.push(([end_x, -4.0], [end_x, 4.0]));
+    }
+    (end_x, walls)
 }
 
 fn sides_text(sides: Sides) -> &'static str {
