@@ -65,6 +65,17 @@ fn run_reports_the_simulated_stairway_with_verdicts_for_every_robot() {
     assert!(out.join("octree.bt").exists() && out.join("spot-floor0.png").exists());
     assert!(std::fs::read(out.join("floor0.pgm")).unwrap().starts_with(b"P5\n"));
     assert!(std::fs::read_to_string(out.join("floor0.yaml")).unwrap().contains("image: floor0.pgm"));
+    check_results_mcap(&out);
+    let (ok, info, _) = stairway(&["octomap", "info", out.join("octree.bt").to_str().unwrap(), "--json"]);
+    assert!(ok && info.contains("\"resolution_m\": 0.05"), "{info}");
+    let _ = std::fs::remove_dir_all(&rec);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// The Foxglove file of that run (599 readable frames of 600): input depth, a scene per
+/// robot, the portal graph, the edge points; then read back by a reader this project did
+/// not write.
+fn check_results_mcap(out: &std::path::Path) {
     // The Foxglove file: input depth, a scene per robot, the portal graph, the edge points.
     let bytes = std::fs::read(out.join("results.mcap")).unwrap();
     let mut topics = std::collections::BTreeMap::<String, usize>::new();
@@ -113,10 +124,6 @@ fn run_reports_the_simulated_stairway_with_verdicts_for_every_robot() {
     let updates = channels["/stairway/models"]["count"].as_u64().unwrap();
     assert!((3..599).contains(&updates), "{updates} model updates: {channels}");
     assert_eq!(channels["/stairway/models"]["entities"], 1, "{channels}");
-    let (ok, info, _) = stairway(&["octomap", "info", out.join("octree.bt").to_str().unwrap(), "--json"]);
-    assert!(ok && info.contains("\"resolution_m\": 0.05"), "{info}");
-    let _ = std::fs::remove_dir_all(&rec);
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
