@@ -76,7 +76,6 @@ fn run_reports_the_simulated_stairway_with_verdicts_for_every_robot() {
 /// robot, the portal graph, the edge points; then read back by a reader this project did
 /// not write.
 fn check_results_mcap(out: &std::path::Path) {
-    // The Foxglove file: input depth, a scene per robot, the portal graph, the edge points.
     let bytes = std::fs::read(out.join("results.mcap")).unwrap();
     let mut topics = std::collections::BTreeMap::<String, usize>::new();
     for message in mcap::MessageStream::new(&bytes).unwrap() {

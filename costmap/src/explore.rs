@@ -202,12 +202,14 @@ impl Explorer {
     ) {
         let c = &self.config;
         for edge in planner.drop_edges(c.min_frontier_cells) {
-            let explained = planner.portals().iter().any(|s| beside_flight(&s.portal, edge.centroid_m));
+            if planner.portals().iter().any(|s| beside_flight(&s.portal, edge.centroid_m)) {
+                continue;
+            }
             let Some((cost, node)) = planner.cheapest_cell(&edge, costs).filter(|r| r.0.is_finite()) else {
                 continue;
             };
             let at = planner.waypoint_of(node);
-            if explained || self.overlooked.iter().any(|w| near(w, &at, 2.0 * c.same_place_m)) || self.given_up(&at) {
+            if self.overlooked.iter().any(|w| near(w, &at, 2.0 * c.same_place_m)) || self.given_up(&at) {
                 continue;
             }
             let length_m = edge.cells as f64 * planner.resolution_m(edge.floor);
@@ -251,12 +253,9 @@ impl Explorer {
 /// head, or the well beside it), so that a drop there is the flight's own.
 fn beside_flight(p: &Portal, xy: [f64; 2]) -> bool {
     const BESIDE_M: f64 = 1.0;
-    let (a, b) = ([p.bottom_m[0], p.bottom_m[1]], [p.top_m[0], p.top_m[1]]);
-    let (ux, uy) = (b[0] - a[0], b[1] - a[1]);
-    let len2 = (ux * ux + uy * uy).max(1e-9);
-    let t = (((xy[0] - a[0]) * ux + (xy[1] - a[1]) * uy) / len2).clamp(0.0, 1.0);
-    let d = (xy[0] - a[0] - t * ux).hypot(xy[1] - a[1] - t * uy);
-    d <= p.width_m / 2.0 + BESIDE_M
+    let [along, across] = p.offset_from_foot(xy);
+    // The distance to the foot-to-head segment: off its ends along it, and across it.
+    (along - along.clamp(0.0, p.run_m())).hypot(across) <= p.width_m / 2.0 + BESIDE_M
 }
 
 fn near(a: &Waypoint, b: &Waypoint, within: f64) -> bool {

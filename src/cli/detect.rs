@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use serde_json::json;
 use stairway::input::tum::TumRecording;
 use stairway::output::draw;
-use stairway_plugin::{simd, DetectorConfig, EdgeObservation, SimdPath, StairEdgeDetector};
+use stairway_plugin::{simd, EdgeObservation, SimdPath, StairEdgeDetector};
 
 #[derive(clap::Args)]
 pub struct DetectArgs {
@@ -41,7 +41,7 @@ pub fn run(args: &DetectArgs) -> Result<()> {
         simd::force(path)?;
     }
     let rec = TumRecording::open(&args.recording)?;
-    let mut detector = StairEdgeDetector::new(load_config(args.config.as_deref())?)?;
+    let mut detector = StairEdgeDetector::new(super::flags::config_file(args.config.as_deref(), "detector")?)?;
     detector.keep_stages(args.out.is_some());
     let camera = rec.intrinsics.camera;
     // Gravity from the odometry when the recording has it, else from the
@@ -108,15 +108,6 @@ pub fn run(args: &DetectArgs) -> Result<()> {
         }
     }
     Ok(())
-}
-
-/// The detector's config: the TOML file at `path`, or the defaults.
-fn load_config(path: Option<&std::path::Path>) -> Result<DetectorConfig> {
-    let Some(path) = path else {
-        return Ok(DetectorConfig::default());
-    };
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    toml::from_str(&text).with_context(|| format!("{}: not a detector config", path.display()))
 }
 
 /// Each edge of a detection: its ends, its length and what each end met

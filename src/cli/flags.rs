@@ -51,11 +51,17 @@ pub fn robots(paths: &[PathBuf]) -> Result<Vec<RobotProfile>> {
 
 /// Reads a mapper config file, unknown keys refused.
 pub fn mapper_config(path: Option<&Path>) -> Result<MapperConfig> {
+    config_file(path, "mapper")
+}
+
+/// Reads the TOML config file at `path` (the defaults without one), naming
+/// the file and `what` config it is not when it does not parse.
+pub fn config_file<T: serde::de::DeserializeOwned + Default>(path: Option<&Path>, what: &str) -> Result<T> {
     let Some(path) = path else {
-        return Ok(MapperConfig::default());
+        return Ok(T::default());
     };
     let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    toml::from_str(&text).with_context(|| format!("{}: not a mapper config", path.display()))
+    toml::from_str(&text).with_context(|| format!("{}: not a {what} config", path.display()))
 }
 
 /// A progress bar of `len` frames.

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use stairway::live::fleet::{FleetConfig, FleetService};
 
 use super::flags::{init_logging, stop_signal, ZenohFlags};
@@ -23,13 +23,7 @@ pub struct FleetArgs {
 /// `stairway fleet`.
 pub fn fleet(args: &FleetArgs) -> Result<()> {
     init_logging();
-    let config = match &args.fleet_config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
-            toml::from_str(&text).with_context(|| format!("{}: not a fleet config", p.display()))?
-        }
-        None => FleetConfig::default(),
-    };
+    let config: FleetConfig = super::flags::config_file(args.fleet_config.as_deref(), "fleet")?;
     let stop = stop_signal(args.duration)?;
     let session = args.zenoh.args().open()?;
     let service = FleetService::start(session, config)?;

@@ -274,10 +274,16 @@ impl Driver<'_> {
 
     /// Turns on the spot by `angle` at the profile's turn rate, frames running.
     fn turn_by(&mut self, angle: f64) {
+        self.turn_pitched(angle, 0.0);
+    }
+
+    /// Turns on the spot by `angle` at the profile's turn rate, its body
+    /// pitched `pitch_rad` (up positive), frames running.
+    fn turn_pitched(&mut self, angle: f64, pitch_rad: f64) {
         let rate = self.setup.robot.turn_rate_deg_s.to_radians() / self.setup.frame_rate_hz;
         let steps = (angle.abs() / rate).ceil() as usize;
         for _ in 0..steps {
-            self.step(0.0, angle / steps as f64, 0.0, 0.0);
+            self.step(0.0, angle / steps as f64, 0.0, pitch_rad);
         }
     }
 
@@ -293,14 +299,9 @@ impl Driver<'_> {
     /// way, and stands level again, frames running.
     fn look_down(&mut self, xy: [f64; 2]) {
         self.look_at(xy);
-        let pitch = -LOOK_DOWN_DEG.to_radians();
-        let rate = self.setup.robot.turn_rate_deg_s.to_radians() / self.setup.frame_rate_hz;
         let sweep = LOOK_DOWN_SWEEP_DEG.to_radians();
         for turn in [sweep, -2.0 * sweep, sweep] {
-            let steps = (turn.abs() / rate).ceil().max(1.0) as usize;
-            for _ in 0..steps {
-                self.step(0.0, turn / steps as f64, 0.0, pitch);
-            }
+            self.turn_pitched(turn, -LOOK_DOWN_DEG.to_radians());
         }
         self.step(0.0, 0.0, 0.0, 0.0);
     }

@@ -80,9 +80,7 @@ impl Portal {
         }
         let turn = (upper.yaw_rad() - self.yaw_rad() + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
             - std::f64::consts::PI;
-        let (c, s) = (self.yaw_rad().cos(), self.yaw_rad().sin());
-        let (dx, dy) = (upper.bottom_m[0] - self.top_m[0], upper.bottom_m[1] - self.top_m[1]);
-        let (along, across) = (dx * c + dy * s, -dx * s + dy * c);
+        let [along, across] = self.offset_from(self.top_m, [upper.bottom_m[0], upper.bottom_m[1]]);
         turn.abs() < LANDING_YAW_RAD
             && (-0.3..=LANDING_M).contains(&along)
             && across.abs() <= self.width_m.min(upper.width_m) / 2.0
@@ -128,10 +126,26 @@ impl Portal {
     /// Whether the map-frame point `xy_m` lies over the flight: between its
     /// foot and its head along the ascent, within half its width across.
     pub fn covers(&self, xy_m: [f64; 2]) -> bool {
+        let [along, across] = self.offset_from(self.bottom_m, xy_m);
+        (0.0..=self.run_m()).contains(&along) && across.abs() <= self.width_m / 2.0
+    }
+
+    /// Where `xy_m` lies from the foot in the flight's own plan axes \[m\]:
+    /// along the direction of ascent, and across it (to the left positive).
+    pub fn offset_from_foot(&self, xy_m: [f64; 2]) -> [f64; 2] {
+        self.offset_from(self.bottom_m, xy_m)
+    }
+
+    /// The foot-to-head distance in plan \[m\].
+    pub fn run_m(&self) -> f64 {
+        (self.top_m[0] - self.bottom_m[0]).hypot(self.top_m[1] - self.bottom_m[1])
+    }
+
+    /// `xy_m` from `origin_m` in the flight's plan axes (along its ascent, across it) \[m\].
+    fn offset_from(&self, origin_m: [f64; 3], xy_m: [f64; 2]) -> [f64; 2] {
         let (c, s) = (self.yaw_rad().cos(), self.yaw_rad().sin());
-        let run = (self.top_m[0] - self.bottom_m[0]).hypot(self.top_m[1] - self.bottom_m[1]);
-        let (dx, dy) = (xy_m[0] - self.bottom_m[0], xy_m[1] - self.bottom_m[1]);
-        (0.0..=run).contains(&(dx * c + dy * s)) && (-dx * s + dy * c).abs() <= self.width_m / 2.0
+        let (dx, dy) = (xy_m[0] - origin_m[0], xy_m[1] - origin_m[1]);
+        [dx * c + dy * s, -dx * s + dy * c]
     }
 
     /// Length of the flight along its slope, foot to head \[m\].
