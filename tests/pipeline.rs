@@ -61,10 +61,25 @@ fn the_office_run_finds_both_floors_both_stairways_and_plans_over_them() {
         Waypoint { floor, xy_m: p.position_m }
     };
     let grids = result.mapper.floor_grids();
-    // Drops only where the survey has no floor, or a cell inside its edge (free cells off
-    // it are mostly beside furniture).
-    let survey = SurveyedMap::of(&b, 0.05);
-    for grid in &grids {
+    assert_drops_lie_off_the_surveyed_floors(&b, &grids);
+    for (robot, expect) in [("spot", true), ("packbot", true), ("turtlebot", false), ("wheelchair", false)] {
+        let profile = robots.iter().find(|r| r.name == robot).unwrap().clone();
+        let mut planner =
+            FloorPlanner::new(grids.clone(), result.portals.clone(), profile, VerdictConfig::default()).unwrap();
+        let plan = planner.plan(place("start", 0), place("goal", 1)).unwrap();
+        assert_eq!(plan.reachable, expect, "{robot}: {:?}", plan.reasons);
+        if robot == "spot" {
+            let main = &result.portals[plan.stairways[0].portal];
+            assert!((main.pitch_deg - 32.0).abs() < 1.0, "Spot took the {:.1} deg flight", main.pitch_deg);
+        }
+    }
+}
+
+/// Drops only where the survey has no floor, or a cell inside its edge (free
+/// cells off it are mostly beside furniture, and are only printed).
+fn assert_drops_lie_off_the_surveyed_floors(b: &building::Building, grids: &[OccupancyGrid]) {
+    let survey = SurveyedMap::of(b, 0.05);
+    for grid in grids {
         let truth = nearest(&survey.floors, grid.elevation_m);
         let g = grid.geometry;
         let xy = |i: usize| g.center_of(g.cell_at(i));
@@ -80,17 +95,6 @@ fn the_office_run_finds_both_floors_both_stairways_and_plans_over_them() {
             drops.len()
         );
         assert!(on_floor * 100 <= drops.len().max(100), "{on_floor} of {} drops on the floor", drops.len());
-    }
-    for (robot, expect) in [("spot", true), ("packbot", true), ("turtlebot", false), ("wheelchair", false)] {
-        let profile = robots.iter().find(|r| r.name == robot).unwrap().clone();
-        let mut planner =
-            FloorPlanner::new(grids.clone(), result.portals.clone(), profile, VerdictConfig::default()).unwrap();
-        let plan = planner.plan(place("start", 0), place("goal", 1)).unwrap();
-        assert_eq!(plan.reachable, expect, "{robot}: {:?}", plan.reasons);
-        if robot == "spot" {
-            let main = &result.portals[plan.stairways[0].portal];
-            assert!((main.pitch_deg - 32.0).abs() < 1.0, "Spot took the {:.1} deg flight", main.pitch_deg);
-        }
     }
 }
 

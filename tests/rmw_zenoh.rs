@@ -255,11 +255,60 @@ fn hiroz_context(port: u16, domain: usize) -> hiroz::context::ZContext {
         .expect("hiroz context")
 }
 
+/// Puts the lobby approach's depth, calibration and TF through hiroz
+/// publishers of the three input types, each with hiroz's own type name and
+/// hash, carrying the recording's CDR as it was recorded. Returns how many
+/// messages it put.
+fn feed_through_hiroz(ctx: &hiroz::context::ZContext) -> usize {
+    use hiroz::Builder;
+    use hiroz_msgs::{sensor_msgs, tf2_msgs};
+    let feeder = ctx.create_node("feeder").build().expect("feeder node");
+    let images = feeder.create_pub::<sensor_msgs::Image>("/camera/depth/image_raw").build().expect("pub");
+    let infos = feeder.create_pub::<sensor_msgs::CameraInfo>("/camera/depth/camera_info").build().expect("pub");
+    let tf = feeder.create_pub::<tf2_msgs::TFMessage>("/tf").build().expect("pub");
+    let tf_static = feeder.create_pub::<tf2_msgs::TFMessage>("/tf_static").build().expect("pub");
+    let mut messages = stairway::input::bag::McapMessages::open(&recording("lobby-approach")).expect("bag");
+    let mut put = 0;
+    while let Some(m) = messages.next_message() {
+        let image = m.channel.topic == "/camera/depth/image_raw";
+        let sent = match m.channel.topic.as_str() {
+            "/camera/depth/image_raw" => images.publish_serialized(m.data),
+            "/camera/depth/camera_info" => infos.publish_serialized(m.data),
+            "/tf" => tf.publish_serialized(m.data),
+            "/tf_static" => tf_static.publish_serialized(m.data),
+            _ => continue,
+        };
+        sent.expect("hiroz put");
+        put += 1;
+        if image {
+            // 60 frames a second: twice the camera's rate, so the mapper keeps up.
+            std::thread::sleep(Duration::from_millis(16));
+        }
+    }
+    put
+}
+
+/// hiroz's graph lists the node and its topics with their types (as DDS
+/// names, as the liveliness tokens carry them).
+fn assert_graph_lists_the_node(graph: &hiroz::graph::Graph) {
+    let nodes = graph.get_node_names();
+    assert!(nodes.iter().any(|(name, _)| name == "stairway"), "{nodes:?}");
+    let topics = graph.get_topic_names_and_types();
+    for (topic, kind) in [
+        ("/stairway/stairways", "stairway_msgs::msg::dds_::StairwayArray_"),
+        ("/stairway/markers", "visualization_msgs::msg::dds_::MarkerArray_"),
+        ("/stairway/floor0/map", "nav_msgs::msg::dds_::OccupancyGrid_"),
+        ("/camera/depth/image_raw", "sensor_msgs::msg::dds_::Image_"),
+    ] {
+        assert!(topics.iter().any(|(t, k)| t == topic && k == kind), "{topic} {kind}: {topics:?}");
+    }
+}
+
 #[test]
 fn hiroz_feeds_a_node_in_rmw_zenoh_mode_and_reads_its_topics_and_graph() {
     use hiroz::qos::{QosDurability, QosProfile};
     use hiroz::Builder;
-    use hiroz_msgs::{nav_msgs, sensor_msgs, tf2_msgs, visualization_msgs};
+    use hiroz_msgs::{nav_msgs, visualization_msgs};
 
     let (port, domain) = (free_port(), 5);
     let hub = router(port);
@@ -268,13 +317,6 @@ fn hiroz_feeds_a_node_in_rmw_zenoh_mode_and_reads_its_topics_and_graph() {
     options.maps_period = Duration::from_millis(500);
     let node = Node::start(client(port), options).expect("node");
     let ctx = hiroz_context(port, domain);
-    // The feeder: hiroz publishers of the three input types, each with hiroz's own type
-    // name and hash, putting the recording's CDR as it was recorded.
-    let feeder = ctx.create_node("feeder").build().expect("feeder node");
-    let images = feeder.create_pub::<sensor_msgs::Image>("/camera/depth/image_raw").build().expect("pub");
-    let infos = feeder.create_pub::<sensor_msgs::CameraInfo>("/camera/depth/camera_info").build().expect("pub");
-    let tf = feeder.create_pub::<tf2_msgs::TFMessage>("/tf").build().expect("pub");
-    let tf_static = feeder.create_pub::<tf2_msgs::TFMessage>("/tf_static").build().expect("pub");
     // The watcher: hiroz subscribers of the node's outputs, the maps transient local.
     let watcher = ctx.create_node("watcher").build().expect("watcher node");
     let latched = QosProfile { durability: QosDurability::TransientLocal, ..QosProfile::default() };
@@ -300,24 +342,7 @@ fn hiroz_feeds_a_node_in_rmw_zenoh_mode_and_reads_its_topics_and_graph() {
         (graph.count(hiroz::entity::EndpointKind::Subscription, "/camera/depth/image_raw") > 0).then_some(())
     })
     .expect("hiroz never saw the node's depth subscription");
-    let mut messages = stairway::input::bag::McapMessages::open(&recording("lobby-approach")).expect("bag");
-    let mut put = 0;
-    while let Some(m) = messages.next_message() {
-        let image = m.channel.topic == "/camera/depth/image_raw";
-        let sent = match m.channel.topic.as_str() {
-            "/camera/depth/image_raw" => images.publish_serialized(m.data),
-            "/camera/depth/camera_info" => infos.publish_serialized(m.data),
-            "/tf" => tf.publish_serialized(m.data),
-            "/tf_static" => tf_static.publish_serialized(m.data),
-            _ => continue,
-        };
-        sent.expect("hiroz put");
-        put += 1;
-        if image {
-            // 60 frames a second: twice the camera's rate, so the mapper keeps up.
-            std::thread::sleep(Duration::from_millis(16));
-        }
-    }
+    let put = feed_through_hiroz(&ctx);
     assert!(put > 100, "{put} messages put");
     let state = state_with_stairways(&node);
     // What hiroz receives of the node.
@@ -331,14 +356,11 @@ fn hiroz_feeds_a_node_in_rmw_zenoh_mode_and_reads_its_topics_and_graph() {
     assert!(drawn.is_some(), "no MarkerArray with the stairway through hiroz");
     // The array goes out once a second: the newest within 3 s.
     let deadline = std::time::Instant::now() + Duration::from_secs(3);
-    let mut latest = None;
-    while let Some(left) = deadline.checked_duration_since(std::time::Instant::now()) {
-        match arrays.recv_serialized_timeout(left) {
-            Ok(sample) => latest = Some(sample),
-            Err(_) => break,
-        }
-    }
-    let sample = latest.expect("a StairwayArray through hiroz");
+    let sample = std::iter::from_fn(|| {
+        arrays.recv_serialized_timeout(deadline.checked_duration_since(std::time::Instant::now())?).ok()
+    })
+    .last()
+    .expect("a StairwayArray through hiroz");
     let typed: StairwayArray =
         msgs::decode(stairway_msgs::types::STAIRWAY_ARRAY, &sample.payload().to_bytes()).expect("decode");
     let reported = node.state().expect("state").stairways;
@@ -347,18 +369,7 @@ fn hiroz_feeds_a_node_in_rmw_zenoh_mode_and_reads_its_topics_and_graph() {
         assert!((t.step_height_m - r.step_height_m).abs() < 1e-3 && (t.width_m - r.size_m.width).abs() < 1e-3);
         assert!((t.bottom.x - r.bottom_m[0]).abs() < 1e-3 && (t.bottom.y - r.bottom_m[1]).abs() < 1e-3);
     }
-    // hiroz's graph lists the node and its topics with their types (as DDS names, as the tokens carry them).
-    let nodes = graph.get_node_names();
-    assert!(nodes.iter().any(|(name, _)| name == "stairway"), "{nodes:?}");
-    let topics = graph.get_topic_names_and_types();
-    for (topic, kind) in [
-        ("/stairway/stairways", "stairway_msgs::msg::dds_::StairwayArray_"),
-        ("/stairway/markers", "visualization_msgs::msg::dds_::MarkerArray_"),
-        ("/stairway/floor0/map", "nav_msgs::msg::dds_::OccupancyGrid_"),
-        ("/camera/depth/image_raw", "sensor_msgs::msg::dds_::Image_"),
-    ] {
-        assert!(topics.iter().any(|(t, k)| t == topic && k == kind), "{topic} {kind}: {topics:?}");
-    }
+    assert_graph_lists_the_node(&graph);
     // That hiroz's frames went through the pipeline, not how fast: a loaded machine processes fewer.
     assert!(state.status.frames_processed >= 10, "{:?}", state.status);
     node.shutdown().expect("shutdown");

@@ -15,6 +15,7 @@
 //! assert_eq!(depth.valid_count(), 640 * 480);
 //! ```
 
+pub mod angle;
 pub mod camera;
 pub mod depth;
 pub mod detect;

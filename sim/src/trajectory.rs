@@ -265,15 +265,7 @@ pub fn sample(keys: &[[f64; 4]], floor_z: f64, config: &TrajectoryConfig) -> Vec
     out
 }
 
-/// An angle wrapped into `(-pi, pi]`.
-pub fn wrap(angle: f64) -> f64 {
-    let a = angle.rem_euclid(std::f64::consts::TAU);
-    if a > std::f64::consts::PI {
-        a - std::f64::consts::TAU
-    } else {
-        a
-    }
-}
+pub use stairway_plugin::angle::wrap;
 
 #[cfg(test)]
 mod tests {
@@ -289,13 +281,5 @@ mod tests {
         assert!((right - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12);
         let origin = mount.base_from_camera() * Point3::origin();
         assert!((origin.z - 0.45).abs() < 1e-12);
-    }
-
-    #[test]
-    fn wrap_stays_in_range() {
-        for k in -20..20 {
-            let a = wrap(f64::from(k) * 0.7);
-            assert!(a > -std::f64::consts::PI - 1e-12 && a <= std::f64::consts::PI);
-        }
     }
 }

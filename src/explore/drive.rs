@@ -2,9 +2,9 @@
 //! believes, and the ride up or down a stairway's true flight.
 
 use stairway_costmap::{FloorPlanner, Plan};
+use stairway_plugin::angle::wrap;
 use stairway_plugin::Portal;
 use stairway_sim::building::StairTruth;
-use stairway_sim::trajectory::wrap;
 
 use super::Driver;
 

@@ -2,9 +2,9 @@
 
 use serde::Serialize;
 use stairway_costmap::{judge, judge_descent, VerdictConfig};
+use stairway_plugin::angle::wrap;
 use stairway_plugin::{Portal, Seen, SeenFrom, StairwayModel};
 use stairway_sim::building::StairTruth;
-use stairway_sim::trajectory::wrap;
 
 use super::{Driver, Policy};
 

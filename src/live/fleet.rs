@@ -138,8 +138,7 @@ fn over(a: &StairwayReport, b: &StairwayReport) -> bool {
 }
 
 fn yaw_gap_deg(a: f64, b: f64) -> f64 {
-    let d = (a - b).rem_euclid(std::f64::consts::TAU);
-    d.min(std::f64::consts::TAU - d).to_degrees()
+    stairway_plugin::angle::gap(a, b).to_degrees()
 }
 
 /// The distance between two points \[m\].

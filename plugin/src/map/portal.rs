@@ -78,10 +78,8 @@ impl Portal {
         if self.top_floor.is_none() || self.top_floor != upper.bottom_floor {
             return false;
         }
-        let turn = (upper.yaw_rad() - self.yaw_rad() + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-            - std::f64::consts::PI;
         let [along, across] = self.offset_from(self.top_m, [upper.bottom_m[0], upper.bottom_m[1]]);
-        turn.abs() < LANDING_YAW_RAD
+        crate::angle::gap(upper.yaw_rad(), self.yaw_rad()) < LANDING_YAW_RAD
             && (-0.3..=LANDING_M).contains(&along)
             && across.abs() <= self.width_m.min(upper.width_m) / 2.0
     }

@@ -118,26 +118,7 @@ pub fn fit_model(
     let used = fit.indexed;
     let span = used.iter().map(|(n, _)| *n).max().unwrap_or(0);
     let at = |n: f64| (low.0 + n * d, low.1 + n * h);
-    let floor_z = match floors {
-        Floors { foot: Some(foot), .. } => foot,
-        // Counted down from the head, whose nosing is the head's floor edge: the
-        // edges missing above the highest seen, the seen ones, and one rise below the lowest.
-        Floors { foot: None, head: Some(head) } => {
-            let missing = ((head - at(span as f64).1) / h).round().max(0.0);
-            head - (missing + span as f64 + 1.0) * h
-        }
-        Floors { foot: None, head: None } => low.1 - h,
-    };
-    // Lattice index of the lowest edge counted from the floor: edge k stands at floor + (k + 1) h.
-    let first = ((low.1 - floor_z) / h).round() as i64 - 1;
-    let first = first.max(0);
-    let seen_count = first + span + 1;
-    // With both floors known, the head's floor stands a whole number of rises above the foot's.
-    let between = match floors {
-        Floors { foot: Some(foot), head: Some(head) } => Some(((head - foot) / h).round() as i64),
-        _ => None,
-    };
-    let step_count = between.filter(|&n| n >= seen_count && n < 1000).unwrap_or(seen_count) as u32;
+    let Count { floor_z, first, step_count } = count_steps(floors, low.1, span, h);
     let width = aggregate_width(&used, config.voxel_m);
     // Pitch from the lattice: the angle of the nosing line, atan(h / d). The
     // RANSAC plane through the same edges agrees within its noise, but h and d
@@ -151,13 +132,7 @@ pub fn fit_model(
     let bottom = to_map(s_first, floor_z, width.t_mid);
     let top = to_map(s_last, floor_z + step_count as f64 * h, width.t_mid);
     let centroid = to_map((s_first + s_last) / 2.0, (z_first + z_last) / 2.0, width.t_mid);
-    let edges_m = used
-        .iter()
-        .map(|(_, e)| {
-            let (s, z) = (e.s, e.z);
-            [to_map(s, z, e.t_range.0), to_map(s, z, e.t_range.1)].map(|p| [p.x, p.y, p.z])
-        })
-        .collect();
+    let edges_m = used.iter().map(|(_, e)| [e.t_range.0, e.t_range.1].map(|t| to_map(e.s, e.z, t).into())).collect();
     Some(StairwayModel {
         id: 0,
         observations: 0,
@@ -191,6 +166,40 @@ pub fn fit_model(
         voxels: grid.len(),
         inliers: points.len(),
     })
+}
+
+/// Where a fit's edges stand on the flight: the foot's floor height, the
+/// lattice index of the lowest seen edge counted from it, and the steps.
+struct Count {
+    floor_z: f64,
+    first: i64,
+    step_count: u32,
+}
+
+/// Counts a flight's steps from the floors its observations know, the lowest
+/// seen edge's height `low_z`, the lattice index `span` of the highest seen
+/// edge above it, and the step height `h`.
+fn count_steps(floors: Floors, low_z: f64, span: i64, h: f64) -> Count {
+    let floor_z = match floors {
+        Floors { foot: Some(foot), .. } => foot,
+        // Counted down from the head, whose nosing is the head's floor edge: the
+        // edges missing above the highest seen, the seen ones, and one rise below the lowest.
+        Floors { foot: None, head: Some(head) } => {
+            let missing = ((head - (low_z + span as f64 * h)) / h).round().max(0.0);
+            head - (missing + span as f64 + 1.0) * h
+        }
+        Floors { foot: None, head: None } => low_z - h,
+    };
+    // Lattice index of the lowest edge counted from the floor: edge k stands at floor + (k + 1) h.
+    let first = (((low_z - floor_z) / h).round() as i64 - 1).max(0);
+    let seen_count = first + span + 1;
+    // With both floors known, the head's floor stands a whole number of rises above the foot's.
+    let between = match floors {
+        Floors { foot: Some(foot), head: Some(head) } => Some(((head - foot) / h).round() as i64),
+        _ => None,
+    };
+    let step_count = between.filter(|&n| n >= seen_count && n < 1000).unwrap_or(seen_count) as u32;
+    Count { floor_z, first, step_count }
 }
 
 /// The aggregate's edge points on the edge plane: outliers removed, the
