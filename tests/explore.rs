@@ -106,3 +106,56 @@ fn the_oracle_cli_writes_its_report_coverage_and_floor_maps() {
     let start = &path[0]["position"];
     assert!(goal["x"] != start["x"] || goal["y"] != start["y"], "the first goal is a stop away from the start");
 }
+
+#[test]
+fn a_spot_and_a_wheelchair_share_the_office_over_zenoh_and_the_wheelchair_learns_the_floor_above() {
+    use stairway::explore::fleet::{explore_fleet, FleetNet};
+    // Each robot its own mapper and Zenoh session on the run's own router on loopback, the
+    // fleet merger on another; four simulated minutes from the office's start.
+    let b = office();
+    let start = SurveyedMap::of(b, 0.05).place("start").unwrap();
+    let setup =
+        |name: &str, seed: u64| ExploreSetup { max_time_s: 240.0, seed, ..ExploreSetup::new(robot(name), start) };
+    let fleet = explore_fleet(b, &[setup("spot", 1), setup("wheelchair", 2)], &FleetNet::default()).unwrap();
+    let r = &fleet.report;
+    println!("{}", serde_json::to_string_pretty(r).unwrap());
+    let ids: Vec<&str> = r.robots.iter().map(|r| r.robot_id.as_str()).collect();
+    assert_eq!(ids, ["spot-1", "wheelchair-2"]);
+    // The fleet's coverage, scored against the area the robot that reaches most of each floor
+    // could truly reach: both floors mapped, more than Spot alone maps in that time (0.4 of it).
+    let (explored, reachable) = r.floors.iter().fold((0.0, 0.0), |a, f| (a.0 + f.explored_m2, a.1 + f.reachable_m2));
+    assert!(r.floors.iter().all(|f| f.reachable_m2 > 100.0 && f.first_visit_s.is_some()), "{:?}", r.floors);
+    assert!(explored >= 0.6 * reachable, "{explored:.0} of {reachable:.0} m2");
+    // Spot climbs the main flight; the wheelchair refuses every flight it mapped, with reasons.
+    let main = r.stairways.iter().find(|s| s.truth_name.as_deref() == Some("main")).expect("main mapped");
+    assert_eq!(main.used_by, ["spot-1"]);
+    let chair = &fleet.runs[1].report;
+    assert!(chair.floors[1].first_visit_s.is_none(), "the wheelchair stays on the ground floor");
+    assert!(!chair.stairways.is_empty(), "the wheelchair maps a flight itself");
+    for s in &chair.stairways {
+        let refusal = s.refused_by.iter().find(|f| f.robot_id == "wheelchair-2");
+        assert!(refusal.is_some_and(|f| !f.reasons.is_empty()) && s.used_by.is_empty(), "{s:?}");
+    }
+    // From Spot's maps over the fleet, it knows the floor above, which it cannot reach.
+    assert_eq!(chair.robots[0].floors_known, ["ground", "upper"]);
+    assert_eq!(chair.robots[0].floors_not_reached, ["upper"]);
+    // The merger fused the robots' stairways: the main flight once.
+    let on_main = fleet.fleet.stairways.iter().filter(|s| {
+        let t = b.stairs.iter().find(|t| t.name == "main").unwrap();
+        (s.model.bottom_m[0] - t.foot_m[0]).hypot(s.model.bottom_m[1] - t.foot_m[1]) < 1.0
+    });
+    assert_eq!(on_main.count(), 1, "{:?}", fleet.fleet.stairways);
+}
+
+#[test]
+fn a_fleet_of_zero_robots_or_with_a_bad_start_is_an_error_naming_it() {
+    use stairway::explore::fleet::{explore_fleet, FleetNet};
+    let b = office();
+    let err = explore_fleet(b, &[], &FleetNet::default()).err().expect("an error");
+    assert!(err.to_string().contains("a fleet of zero robots"), "{err}");
+    let good = SurveyedMap::of(b, 0.05).place("start").unwrap();
+    let bad = stairway_costmap::Waypoint { floor: 0, xy_m: [-50.0, -50.0] };
+    let setups = [ExploreSetup::new(robot("spot"), good), ExploreSetup::new(robot("spot"), bad)];
+    let err = explore_fleet(b, &setups, &FleetNet::default()).err().expect("an error");
+    assert!(err.to_string().contains("robot 2") && err.to_string().contains("inside a wall"), "{err}");
+}

@@ -42,6 +42,11 @@ pub struct ExploreConfig {
     pub same_place_m: f64,
     /// Tries at one place before it is given up. Default `2`.
     pub give_up_after: u32,
+    /// A goal within this of one another robot of the fleet has claimed is
+    /// left to it while any other is left \[m\]. Default `3`: about what a
+    /// robot maps around a goal it reaches, the Kinect's 3.5 m of useful
+    /// range less the way it turns there.
+    pub claim_radius_m: f64,
 }
 
 impl Default for ExploreConfig {
@@ -53,6 +58,7 @@ impl Default for ExploreConfig {
             inspect_gain_m: 10.0,
             same_place_m: 0.75,
             give_up_after: 2,
+            claim_radius_m: 3.0,
         }
     }
 }
@@ -108,12 +114,13 @@ pub struct Explorer {
     tries: Vec<(Waypoint, u32)>,
     inspected: Vec<usize>,
     overlooked: Vec<Waypoint>,
+    claims: Vec<Waypoint>,
 }
 
 impl Explorer {
     /// An explorer that has tried nothing yet.
     pub fn new(config: ExploreConfig) -> Self {
-        Self { config, tries: Vec::new(), inspected: Vec::new(), overlooked: Vec::new() }
+        Self { config, tries: Vec::new(), inspected: Vec::new(), overlooked: Vec::new(), claims: Vec::new() }
     }
 
     /// Its configuration.
@@ -137,6 +144,13 @@ impl Explorer {
         }
     }
 
+    /// The goals other robots of a fleet are going for now, on this robot's
+    /// floors: candidates within [`ExploreConfig::claim_radius_m`] of one are
+    /// taken only when nothing else is left.
+    pub fn set_claims(&mut self, claims: Vec<Waypoint>) {
+        self.claims = claims;
+    }
+
     /// Whether the place has been given up.
     pub fn given_up(&self, w: &Waypoint) -> bool {
         let same = self.config.same_place_m;
@@ -148,11 +162,19 @@ impl Explorer {
         let s = planner.node_of("start", from)?;
         let costs = planner.costs_from(s);
         let c = self.config.clone();
-        // (utility, node, target, look at)
+        // (utility, node, target, look at): the best unclaimed, and the best of all.
         let mut best: Option<(f64, usize, ExploreTarget, [f64; 2])> = None;
+        let mut best_claimed = None;
+        let claimed = |node: usize| {
+            let at = planner.waypoint_of(node);
+            self.claims.iter().any(|w| near(w, &at, c.claim_radius_m))
+        };
         let mut consider = |utility: f64, node: usize, target: ExploreTarget, look: [f64; 2]| {
-            if utility.is_finite() && best.as_ref().is_none_or(|b| utility > b.0) {
-                best = Some((utility, node, target, look));
+            let slot = if claimed(node) { &mut best_claimed } else { &mut best };
+            if utility.is_finite()
+                && slot.as_ref().is_none_or(|b: &(f64, usize, ExploreTarget, [f64; 2])| utility > b.0)
+            {
+                *slot = Some((utility, node, target, look));
             }
         };
         for f in planner.frontiers(c.min_frontier_cells) {
@@ -185,7 +207,7 @@ impl Explorer {
             let end = [foot, head].into_iter().flatten().min_by(|a, b| costs[*a].total_cmp(&costs[*b]));
             self.consider_inspect(planner, p, end, &costs, &mut consider);
         }
-        Ok(best.map(|(utility, node, target, look_at_m)| {
+        Ok(best.or(best_claimed).map(|(utility, node, target, look_at_m)| {
             let plan = planner.plan_from_costs(s, node);
             let goal = planner.waypoint_of(node);
             ExploreGoal { target, goal, look_at_m, utility, plan }

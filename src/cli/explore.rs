@@ -1,12 +1,14 @@
-//! `stairway explore`: one robot that knows nothing of a building maps it
-//! in closed loop, in simulation, floor by floor.
+//! `stairway explore`: one robot, or a fleet sharing its maps over Zenoh,
+//! that knows nothing of a building maps it in closed loop, in simulation,
+//! floor by floor.
 
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use stairway::explore::{explore, ExploreReport, ExploreSetup, Policy};
+use stairway::explore::fleet::{explore_fleet, FleetNet};
+use stairway::explore::{explore, ExploreReport, ExploreRun, ExploreSetup, Policy};
 use stairway_costmap::{RobotProfile, Waypoint};
-use stairway_sim::building::SurveyedMap;
+use stairway_sim::building::{Building, SurveyedMap};
 
 use super::flags::{load_building, progress_bar_with};
 
@@ -16,11 +18,27 @@ pub struct ExploreArgs {
     /// A building file, or a folder holding exactly one.
     building: PathBuf,
     /// The robot's profile (TOML).
-    #[arg(long)]
-    robot: PathBuf,
+    #[arg(long, required_unless_present = "fleet", conflicts_with = "fleet")]
+    robot: Option<PathBuf>,
     /// Where it starts: a place the building names, or `X,Y,FLOOR` (metres; floor by name or index).
     #[arg(long, default_value = "start")]
     start: String,
+    /// A fleet instead of one robot: its robots' profiles, comma-separated
+    /// (`maps/robots/spot.toml,maps/robots/wheelchair.toml`), each with its own
+    /// mapper and Zenoh session, sharing stairways, floor maps and goals.
+    #[arg(long, value_delimiter = ',')]
+    fleet: Vec<PathBuf>,
+    /// The fleet's starts, one per robot, separated by `;` (`start;lobby`, or
+    /// `1,6,ground;start`); default: every robot at `--start`.
+    #[arg(long, requires = "fleet")]
+    starts: Option<String>,
+    /// A fleet's sessions connect to this Zenoh router (`tcp/127.0.0.1:7447`)
+    /// instead of the run's own.
+    #[arg(long, requires = "fleet", conflicts_with = "listen")]
+    connect: Option<String>,
+    /// The run's own router listens here (default: a free port on 127.0.0.1).
+    #[arg(long, requires = "fleet")]
+    listen: Option<String>,
     /// Simulated time it may take \[s\].
     #[arg(long, default_value_t = 900.0)]
     max_time: f64,
@@ -47,27 +65,59 @@ pub struct ExploreArgs {
 /// Runs `stairway explore`.
 pub fn run(args: &ExploreArgs) -> Result<()> {
     let building = load_building(&args.building)?;
-    let robot = RobotProfile::load(&args.robot)?;
     let survey = SurveyedMap::of(&building, 0.05);
-    let start = super::plan::place_or(&survey, &args.start, true).context("--start")?;
     if !(args.max_time.is_finite() && args.max_time >= 0.0) {
         bail!("--max-time {}: must be a number of seconds, at least 0", args.max_time);
     }
-    let mut setup = ExploreSetup {
-        max_time_s: args.max_time,
-        seed: args.seed,
-        policy: args.policy,
-        ..ExploreSetup::new(robot, start)
+    let setup_of = |robot: &PathBuf, start: &str| -> Result<ExploreSetup> {
+        let robot = RobotProfile::load(robot)?;
+        let start = super::plan::place_or(&survey, start, true).with_context(|| format!("start {start:?}"))?;
+        let mut setup = ExploreSetup {
+            max_time_s: args.max_time,
+            seed: args.seed,
+            policy: args.policy,
+            ..ExploreSetup::new(robot, start)
+        };
+        if args.no_align {
+            setup.align = None;
+        }
+        if args.no_drift {
+            setup.odometry = stairway_sim::odometry::OdometryConfig::perfect();
+        }
+        Ok(setup)
     };
-    if args.no_align {
-        setup.align = None;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
+    if let Some(robot) = &args.robot {
+        let setup = setup_of(robot, &args.start).context("--start")?;
+        return run_one(args, &building, &survey, &setup);
     }
-    if args.no_drift {
-        setup.odometry = stairway_sim::odometry::OdometryConfig::perfect();
+    let starts: Vec<String> = match &args.starts {
+        Some(list) => list.split(';').map(|s| s.trim().to_owned()).collect(),
+        None => vec![args.start.clone(); args.fleet.len()],
+    };
+    if starts.len() != args.fleet.len() {
+        bail!("--starts: {} starts for a fleet of {} robots", starts.len(), args.fleet.len());
     }
+    let setups = args
+        .fleet
+        .iter()
+        .zip(&starts)
+        .enumerate()
+        .map(|(i, (robot, start))| {
+            let setup =
+                setup_of(robot, start).with_context(|| format!("--fleet robot {} ({})", i + 1, robot.display()))?;
+            // Each robot its own errors: its odometry drifts its own way.
+            Ok(ExploreSetup { seed: args.seed.wrapping_add(i as u64), ..setup })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    run_fleet(args, &building, &survey, &setups)
+}
+
+/// One robot's run and its outputs.
+fn run_one(args: &ExploreArgs, building: &Building, survey: &SurveyedMap, setup: &ExploreSetup) -> Result<()> {
     let bar = (!args.json)
         .then(|| progress_bar_with(args.max_time.ceil() as usize, "{bar:30} {pos}/{len} s simulated, {msg}"));
-    let run = explore(&building, &setup, &mut |t, fraction| {
+    let run = explore(building, setup, &mut |t, fraction| {
         if let Some(bar) = &bar {
             bar.set_position(t as u64);
             bar.set_message(format!("{:.0} % explored", 100.0 * fraction));
@@ -76,36 +126,83 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
     let json = serde_json::to_string_pretty(&run.report)?;
     let path = args.out.join("report.json");
     std::fs::write(&path, &json).with_context(|| format!("{}: cannot write", path.display()))?;
-    let grids = run.mapper.floor_grids();
-    let mut pictures = write_pictures(&run, &grids, &survey, &setup.robot, &args.out)?;
-    let mcap = args.out.join("results.mcap");
-    stairway::output::results::write_explore(&mcap, &run.moments, &grids)?;
-    pictures.push(mcap.display().to_string());
+    let written = write_outputs(&run, survey, &setup.robot, &args.out)?;
     if args.json {
         println!("{json}");
         return Ok(());
     }
     print_summary(&run.report);
-    println!("report: {}; also: {}", path.display(), pictures.join(", "));
+    println!("report: {}; also: {}", path.display(), written.join(", "));
     Ok(())
+}
+
+/// A fleet's run: the fleet's report, and each robot's outputs in a folder named by its id.
+fn run_fleet(args: &ExploreArgs, building: &Building, survey: &SurveyedMap, setups: &[ExploreSetup]) -> Result<()> {
+    let net =
+        FleetNet { connect: args.connect.iter().cloned().collect(), listen: args.listen.iter().cloned().collect() };
+    if !args.json {
+        println!("a fleet of {} robots, {:.0} s simulated at most ...", setups.len(), args.max_time);
+    }
+    let fleet = explore_fleet(building, setups, &net)?;
+    let json = serde_json::to_string_pretty(&fleet.report)?;
+    let path = args.out.join("report.json");
+    std::fs::write(&path, &json).with_context(|| format!("{}: cannot write", path.display()))?;
+    let mut written = Vec::new();
+    for (run, setup) in fleet.runs.iter().zip(setups) {
+        let id = &run.report.robots[0].robot_id;
+        let folder = args.out.join(id);
+        std::fs::create_dir_all(&folder).with_context(|| format!("{}: cannot create", folder.display()))?;
+        let own = serde_json::to_string_pretty(&run.report)?;
+        let own_path = folder.join("report.json");
+        std::fs::write(&own_path, own).with_context(|| format!("{}: cannot write", own_path.display()))?;
+        written.push(own_path.display().to_string());
+        written.extend(write_outputs(run, survey, &setup.robot, &folder)?);
+    }
+    if args.json {
+        println!("{json}");
+        return Ok(());
+    }
+    print_summary(&fleet.report);
+    println!("fleet map: {} stairways, {} updates merged", fleet.fleet.stairways.len(), fleet.fleet.updates);
+    println!("report: {}; each robot's in its folder: {}", path.display(), written.join(", "));
+    Ok(())
+}
+
+/// A run's pictures and `results.mcap` in `out`; returns what it wrote.
+fn write_outputs(
+    run: &ExploreRun,
+    survey: &SurveyedMap,
+    robot: &RobotProfile,
+    out: &std::path::Path,
+) -> Result<Vec<String>> {
+    let grids = run.mapper.floor_grids();
+    let mut written = write_pictures(run, &grids, survey, robot, out)?;
+    let mcap = out.join("results.mcap");
+    stairway::output::results::write_explore(&mcap, &run.moments, &grids)?;
+    written.push(mcap.display().to_string());
+    Ok(written)
 }
 
 /// The run's summary on the terminal: the robot, each floor's coverage, each stairway.
 fn print_summary(r: &ExploreReport) {
-    println!(
-        "{} ({:?}): {:.0} s simulated in {:.1} s, {:.1} m driven, ended {:.2} m from where it believed ({} alignments)",
-        r.robots[0].robot,
-        r.policy,
-        r.sim_time_s,
-        r.wall_time_s,
-        r.robots[0].distance_m,
-        r.robots[0].pose_error_m,
-        r.robots[0].alignments
-    );
+    println!("{:?} policy: {:.0} s simulated in {:.1} s", r.policy, r.sim_time_s, r.wall_time_s);
+    for robot in &r.robots {
+        let beyond = if robot.floors_not_reached.is_empty() {
+            String::new()
+        } else {
+            format!("; knows of but never stood on {}", robot.floors_not_reached.join(", "))
+        };
+        println!(
+            "  {} ({}): {:.1} m driven, ended {:.2} m from where it believed ({} alignments){beyond}",
+            robot.robot_id, robot.robot, robot.distance_m, robot.pose_error_m, robot.alignments
+        );
+    }
+    if let Some(t) = r.explored_95_s {
+        println!("  95 % of the reachable area explored at {t:.0} s");
+    }
     for f in &r.floors {
         let visit = f.first_visit_s.map_or("never visited".to_owned(), |t| format!("first visited at {t:.0} s"));
         println!(

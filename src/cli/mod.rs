@@ -42,7 +42,7 @@ enum Command {
     Octomap(octomap::OctomapCommand),
     /// Plans a path across floors for one robot on a building's surveyed maps.
     Plan(plan::PlanArgs),
-    /// Explores a simulated building in closed loop: one robot, the pipeline's own maps.
+    /// Explores a simulated building in closed loop, one robot or a fleet over Zenoh, on the pipeline's own maps.
     Explore(explore::ExploreArgs),
     /// Runs the plugin live on a robot's ROS 2 traffic over Zenoh.
     Node(node::NodeArgs),

@@ -12,6 +12,7 @@
 //! left or its time is up.
 
 mod drive;
+pub mod fleet;
 mod report;
 mod world;
 
@@ -32,7 +33,7 @@ use stairway_sim::robot::LiveRobot;
 use stairway_sim::trajectory::{wrap, BasePose, MountConfig};
 
 pub use report::{ExploreReport, FloorCoverage, ModelSummary, RobotSummary, StairwayUse, TrueFlight};
-use world::World;
+pub(crate) use world::World;
 
 /// How far from the robot a plan may start, where its own cell is not one to stand on \[m\]:
 /// a flight's foot, ridden to, lies in the flight's cells.
@@ -148,6 +149,10 @@ pub struct ExploreRun {
 struct Driver<'a> {
     world: &'a World,
     setup: &'a ExploreSetup,
+    /// Its id in the report (and on the fleet's keys).
+    robot_id: String,
+    /// Its link to the rest of a fleet.
+    fleet: Option<fleet::FleetLink>,
     robot: LiveRobot,
     mapper: StairwayMapper,
     camera: PinholeCamera,
@@ -170,8 +175,19 @@ struct Driver<'a> {
 /// Explores `building` as `setup` says; `progress` gets the simulated
 /// time and the explored fraction after each plan.
 pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnMut(f64, f64)) -> Result<ExploreRun> {
-    let wall = Instant::now();
     let world = World::new(building, &setup.robot, setup.start)?;
+    run_one(building, &world, setup, None, progress)
+}
+
+/// One robot's run in `world`, alone or (with `fleet`) as one of a fleet.
+fn run_one(
+    building: &Building,
+    world: &World,
+    setup: &ExploreSetup,
+    fleet: Option<fleet::FleetLink>,
+    progress: &mut dyn FnMut(f64, f64),
+) -> Result<ExploreRun> {
+    let wall = Instant::now();
     if !(setup.frame_rate_hz > 0.0 && setup.replan_s > 0.0 && setup.max_time_s >= 0.0) {
         bail!("frame rate, replanning period and time limit must be positive");
     }
@@ -187,8 +203,10 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
     let z = world.floor_z(setup.start.floor);
     let start = BasePose { x: setup.start.xy_m[0], y: setup.start.xy_m[1], z, yaw: setup.start_yaw_rad };
     let mut driver = Driver {
-        world: &world,
+        world,
         setup,
+        robot_id: fleet.as_ref().map_or_else(|| setup.robot.name.clone(), |f| f.id().to_owned()),
+        fleet,
         robot: LiveRobot::new(start, mount_of(&setup.robot), setup.odometry.clone(), setup.seed),
         mapper: StairwayMapper::new(MapperConfig::default()).context("the mapper")?,
         camera: PinholeCamera::kinect_v1(),
@@ -215,6 +233,9 @@ pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnM
         Policy::Explore | Policy::Flat => driver.explore(progress)?,
     }
     driver.mapper.finish();
+    if let Some(f) = &driver.fleet {
+        f.stop(driver.robot.time_s());
+    }
     let report = driver.report(wall.elapsed().as_secs_f64());
     let Driver { mapper, path, moments, .. } = driver;
     Ok(ExploreRun { report, mapper, path, moments })
@@ -249,6 +270,9 @@ impl Driver<'_> {
     fn step(&mut self, forward_m: f64, turn_rad: f64, rise_m: f64, pitch_rad: f64) {
         let dt = 1.0 / self.setup.frame_rate_hz;
         self.robot.step(forward_m, turn_rad, rise_m, pitch_rad, dt);
+        if let Some(f) = &self.fleet {
+            f.reached(self.robot.time_s());
+        }
         let depth = self.robot.render(self.world.renderer(), &self.camera, &self.noise);
         self.frames += 1;
         let on_floor = rise_m == 0.0 && pitch_rad == 0.0;
@@ -314,9 +338,10 @@ impl Driver<'_> {
         // The flight it last rode, and which way: the way back from where it leads nowhere.
         let mut came_by: Option<(Portal, bool)> = None;
         while self.robot.time_s() < self.setup.max_time_s {
-            let grids = self.mapper.floor_grids();
-            self.log_coverage(&grids, progress);
-            let Some((goal, mut planner)) = self.choose(&mut explorer, grids)? else {
+            let own = self.mapper.floor_grids();
+            let shared = self.fleet_view(&own);
+            self.log_coverage(shared.as_deref().unwrap_or(&own), progress);
+            let Some((goal, mut planner)) = self.choose(&mut explorer, own, shared)? else {
                 // Nothing from here: on a floor just arrived at, or boxed in by what it has not
                 // seen yet. One look around where it stands, then it stops if still nothing.
                 if looked_around_at.is_some_and(|p: BasePose| (p.x - self.pose().x).hypot(p.y - self.pose().y) < 0.5) {
@@ -332,6 +357,10 @@ impl Driver<'_> {
                 continue;
             };
             self.aim(goal.goal);
+            if let Some(f) = &self.fleet {
+                let z = planner.grid(goal.goal.floor).map_or(self.pose().z, |g| g.elevation_m);
+                f.claim(Some([goal.goal.xy_m[0], goal.goal.xy_m[1], z]), self.robot.time_s());
+            }
             let reached = self.follow(&goal.plan, &mut planner);
             if reached {
                 if let ExploreTarget::NewFloor { stairway, up } = goal.target {
@@ -387,23 +416,35 @@ impl Driver<'_> {
     }
 
     /// The planner on the maps made so far, and the explorer's goal on it.
+    /// With `shared` (the fleet's view of `own`, [`Self::fleet_view`]), the
+    /// planner takes the fleet's floors, its stairways, and its claims; the
+    /// walls the robot aligns to stay its own.
     fn choose(
         &mut self,
         explorer: &mut Explorer,
-        grids: Vec<OccupancyGrid>,
+        own: Vec<OccupancyGrid>,
+        shared: Option<Vec<OccupancyGrid>>,
     ) -> Result<Option<(ExploreGoal, FloorPlanner)>> {
-        if grids.is_empty() {
+        if own.is_empty() {
             bail!("nothing mapped after the first look around: is the start inside a wall?");
         }
-        let portals = match self.setup.policy {
+        let mut portals = match self.setup.policy {
             Policy::Explore | Policy::Oracle => self.mapper.portals(),
             Policy::Flat => Vec::new(),
         };
         let floors = self.mapper.floors();
         let o = self.pose();
         let floor = nearest(&floors, o.z);
-        if let (Some(config), Some(grid)) = (&self.setup.align, grids.get(floor)) {
+        if let (Some(config), Some(grid)) = (&self.setup.align, own.get(floor)) {
             self.walls = Some((grid.elevation_m, WallField::new(grid, config.sigma_m)));
+        }
+        let grids = shared.unwrap_or(own);
+        if let Some(f) = &self.fleet {
+            if self.setup.policy != Policy::Flat {
+                let theirs = f.fleet_portals(&portals, &grids);
+                portals.extend(theirs);
+            }
+            explorer.set_claims(f.claims(&grids, self.robot.time_s()));
         }
         let mut planner = FloorPlanner::new(grids, portals, self.setup.robot.clone(), VerdictConfig::default())?;
         let from = Waypoint { floor, xy_m: [o.x, o.y] };
@@ -414,6 +455,15 @@ impl Driver<'_> {
         // A start the planner refuses is no goal from here, as none is.
         let next = explorer.next(&mut planner, from);
         Ok(next.ok().flatten().map(|g| (g, planner)))
+    }
+
+    /// In a fleet, shares this robot's maps and returns `own` with what the
+    /// others know ([`fleet::FleetLink::shared_grids`]); alone, `None`.
+    fn fleet_view(&mut self, own: &[OccupancyGrid]) -> Option<Vec<OccupancyGrid>> {
+        let time_s = self.robot.time_s();
+        let f = self.fleet.as_mut()?;
+        f.share(&self.mapper, own, &self.setup.robot, time_s);
+        Some(f.shared_grids(own.to_vec()))
     }
 
     /// Records the robot's moment at a plan, its maps' coverage in `grids`,

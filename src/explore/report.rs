@@ -19,6 +19,10 @@ pub struct ExploreReport {
     pub sim_time_s: f64,
     /// Wall-clock time taken \[s\].
     pub wall_time_s: f64,
+    /// When the maps first held 95 % of the reachable free area of all
+    /// floors together (a fleet's: the first robot whose view of the
+    /// fleet's maps did) \[s of simulated time\]; `None` if they never did.
+    pub explored_95_s: Option<f64>,
     /// The building's floors, lowest first.
     pub floors: Vec<FloorCoverage>,
     /// The stairways the robots mapped.
@@ -34,8 +38,11 @@ pub struct RobotSummary {
     pub robot: String,
     /// Distance it drove, flights along their slope \[m\].
     pub distance_m: f64,
-    /// The building floors its maps hold.
+    /// The building floors its maps hold, in a fleet with the others' maps.
     pub floors_known: Vec<String>,
+    /// Of those, the floors it never stood on: for a robot that may not
+    /// climb, the floors it knows of (from the fleet) but cannot reach.
+    pub floors_not_reached: Vec<String>,
     /// How far its believed position ended from the true one \[m\].
     pub pose_error_m: f64,
     /// Frames whose alignment to the walls corrected its odometry.
@@ -124,7 +131,7 @@ impl Driver<'_> {
     pub(super) fn report(&self, wall_time_s: f64) -> ExploreReport {
         let grids = self.mapper.floor_grids();
         let coverage = self.world.coverage(&grids);
-        let robot_id = self.setup.robot.name.clone();
+        let robot_id = self.robot_id.clone();
         let floors: Vec<FloorCoverage> = self
             .world
             .names()
@@ -143,10 +150,19 @@ impl Driver<'_> {
                 }
             })
             .collect();
-        let floors_known = grids
+        let known = self.fleet.as_ref().map_or_else(|| grids.clone(), |f| f.shared_grids(grids.clone()));
+        let mut known: Vec<usize> = known.iter().filter_map(|g| self.world.floor_at(g.elevation_m)).collect();
+        known.sort_unstable();
+        known.dedup();
+        let name = |f: &usize| self.world.names()[*f].clone();
+        let floors_known = known.iter().map(name).collect();
+        let floors_not_reached = known.iter().filter(|f| self.first_visit_s[**f].is_none()).map(name).collect();
+        let reachable: f64 = coverage.iter().map(|c| c.1).sum();
+        let explored_95_s = self
+            .moments
             .iter()
-            .filter_map(|g| self.world.floor_at(g.elevation_m).map(|f| self.world.names()[f].clone()))
-            .collect();
+            .find(|m| reachable > 0.0 && m.explored_m2.iter().sum::<f64>() >= 0.95 * reachable)
+            .map(|m| m.time_s);
         let models = self.mapper.stairways();
         let stairways = self
             .mapper
@@ -164,6 +180,7 @@ impl Driver<'_> {
                 robot: self.setup.robot.name.clone(),
                 distance_m: self.robot.distance_m(),
                 floors_known,
+                floors_not_reached,
                 pose_error_m: {
                     let (t, b) = (self.robot.truth(), self.pose());
                     (t.x - b.x).hypot(t.y - b.y)
@@ -172,6 +189,7 @@ impl Driver<'_> {
             }],
             sim_time_s: self.robot.time_s(),
             wall_time_s,
+            explored_95_s,
             floors,
             stairways,
         }
@@ -180,7 +198,7 @@ impl Driver<'_> {
     fn stairway_use(&self, p: &Portal, model: Option<&StairwayModel>) -> StairwayUse {
         let truth = self.world.flights().iter().find(|f| lies_on(p, f));
         let truth_name = truth.map(|f| f.name.clone());
-        let robot_id = self.setup.robot.name.clone();
+        let robot_id = self.robot_id.clone();
         let used = truth_name.as_ref().is_some_and(|n| self.rides.iter().any(|(r, _)| r == n));
         let config = VerdictConfig::default();
         let (up, down) = (judge(&self.setup.robot, p, &config), judge_descent(&self.setup.robot, p, &config));
@@ -226,4 +244,58 @@ fn lies_on(p: &Portal, f: &StairTruth) -> bool {
     };
     let within = f.width_m / 2.0 + MARGIN_M;
     off(p.bottom_m) <= within && off(p.top_m) <= within && wrap(p.yaw_rad() - f.yaw_rad).abs() < 0.5
+}
+
+/// A fleet's report from its robots' runs: every robot; each floor as their
+/// maps together hold it, scored against the reachable area of the robot
+/// that reaches most of it, first visited when any robot first stood on it;
+/// every stairway any robot mapped, one entry per true flight, with every
+/// robot that used or refused it.
+pub(super) fn fleet_report(runs: &[super::ExploreRun], worlds: &[super::World], wall_time_s: f64) -> ExploreReport {
+    let own: Vec<Vec<stairway_plugin::OccupancyGrid>> = runs.iter().map(|r| r.mapper.floor_grids()).collect();
+    let theirs: Vec<&stairway_plugin::OccupancyGrid> = own.iter().skip(1).flatten().collect();
+    let merged = super::fleet::merge_floors(own.first().cloned().unwrap_or_default(), &theirs);
+    let coverage: Vec<Vec<(f64, f64)>> = worlds.iter().map(|w| w.coverage(&merged)).collect();
+    let names = worlds.first().map(|w| w.names().to_vec()).unwrap_or_default();
+    let most = |values: &mut dyn Iterator<Item = f64>| values.fold(0.0, f64::max);
+    let floors = names
+        .iter()
+        .enumerate()
+        .map(|(i, name)| {
+            let explored_m2 = most(&mut coverage.iter().map(|c| c[i].0));
+            let reachable_m2 = most(&mut coverage.iter().map(|c| c[i].1));
+            let visits = || runs.iter().map(move |r| &r.report.floors[i]);
+            FloorCoverage {
+                name: name.clone(),
+                reachable_m2,
+                explored_m2,
+                explored_fraction: if reachable_m2 > 0.0 { explored_m2 / reachable_m2 } else { 0.0 },
+                first_visit_s: visits().filter_map(|f| f.first_visit_s).reduce(f64::min),
+                last_visit_s: visits().filter_map(|f| f.last_visit_s).reduce(f64::max),
+            }
+        })
+        .collect();
+    let mut stairways: Vec<StairwayUse> = Vec::new();
+    for s in runs.iter().flat_map(|r| &r.report.stairways) {
+        match stairways.iter_mut().find(|t| t.truth_name.is_some() && t.truth_name == s.truth_name) {
+            Some(t) => {
+                t.used_by.extend(s.used_by.iter().cloned());
+                t.refused_by.extend(s.refused_by.iter().cloned());
+                t.leads_nowhere &= s.leads_nowhere;
+                if t.seen_from != s.seen_from {
+                    t.seen_from = SeenFrom::Both;
+                }
+            }
+            None => stairways.push(s.clone()),
+        }
+    }
+    ExploreReport {
+        policy: runs.first().map_or(Policy::Explore, |r| r.report.policy),
+        robots: runs.iter().flat_map(|r| r.report.robots.iter().cloned()).collect(),
+        sim_time_s: most(&mut runs.iter().map(|r| r.report.sim_time_s)),
+        wall_time_s,
+        explored_95_s: runs.iter().filter_map(|r| r.report.explored_95_s).reduce(f64::min),
+        floors,
+        stairways,
+    }
 }

@@ -44,6 +44,36 @@ pub fn map_msg(grid: &OccupancyGrid, frame_id: &str, stamp: Time) -> OccupancyGr
     OccupancyGridMsg { header: Header { stamp, frame_id: frame_id.into() }, info: info(grid, stamp), data }
 }
 
+/// The floor grid in a [`map_msg`]: -1 unknown, 0 to 49 free, 50 to 100
+/// occupied (stairs and drops come back as occupied, as they went out). An
+/// error names what is wrong: a size that does not match its cells, a cell
+/// size that is not positive, a value off the scale.
+pub fn grid_of(msg: &OccupancyGridMsg) -> Result<OccupancyGrid, String> {
+    let info = &msg.info;
+    let (cols, rows) = (info.width as usize, info.height as usize);
+    if cols.checked_mul(rows) != Some(msg.data.len()) {
+        return Err(format!("{cols} x {rows} cells, but {} values", msg.data.len()));
+    }
+    // The f32 of the message, back to the grid's decimal resolution (0.05, not 0.0500000007).
+    let resolution_m = (f64::from(info.resolution) * 1e6).round() / 1e6;
+    if !(resolution_m > 0.0 && resolution_m.is_finite()) {
+        return Err(format!("cell size {}: must be positive", info.resolution));
+    }
+    let cells = msg
+        .data
+        .iter()
+        .map(|&v| match v {
+            -1 => Ok(Occupancy::Unknown),
+            0..=49 => Ok(Occupancy::Free),
+            50..=100 => Ok(Occupancy::Occupied),
+            other => Err(format!("cell value {other}: not -1 or 0-100")),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let origin = &info.origin.position;
+    let geometry = stairway_plugin::GridGeometry { origin_m: [origin.x, origin.y], resolution_m, cols, rows };
+    Ok(OccupancyGrid { geometry, elevation_m: origin.z, cells })
+}
+
 /// A nav2 cost (0-255) as nav2's costmap publisher writes it into an
 /// `OccupancyGrid`: 0 free, 1-98 inflated, 99 inscribed, 100 lethal, -1 unknown.
 pub fn nav2_occupancy_value(cost: u8) -> i8 {

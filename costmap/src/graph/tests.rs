@@ -295,3 +295,32 @@ fn an_unseen_lip_between_the_floor_and_a_drop_still_makes_its_edge() {
     let goal = explorer.next(&mut planner, from).unwrap().expect("the strip's frontier");
     assert!(matches!(goal.target, ExploreTarget::Frontier { .. }), "{goal:?}");
 }
+
+#[test]
+fn a_goal_another_robot_has_claimed_is_left_to_it_while_another_is_left() {
+    use crate::explore::{ExploreConfig, ExploreTarget, Explorer};
+    // A 10 x 5 m floor known but for its first and last columns: two frontiers, at its
+    // west and its east ends, the east one nearer the robot.
+    let mut cells = vec![Occupancy::Free; 200];
+    for row in 0..10 {
+        cells[row * 20] = Occupancy::Unknown;
+        cells[row * 20 + 19] = Occupancy::Unknown;
+    }
+    let mut planner =
+        FloorPlanner::new(vec![floor(20, 10, 0.0, cells)], vec![], robot(0.2, false), VerdictConfig::default())
+            .unwrap();
+    let from = Waypoint { floor: 0, xy_m: [7.0, 2.5] };
+    let mut explorer = Explorer::new(ExploreConfig::default());
+    let east = explorer.next(&mut planner, from).unwrap().expect("a frontier");
+    assert!(matches!(east.target, ExploreTarget::Frontier { .. }) && east.goal.xy_m[0] > 8.0, "{east:?}");
+    // Another robot goes east: this one goes west.
+    explorer.set_claims(vec![Waypoint { floor: 0, xy_m: [9.5, 2.0] }]);
+    let west = explorer.next(&mut planner, from).unwrap().expect("a frontier");
+    assert!(west.goal.xy_m[0] < 2.0, "{west:?}");
+    // A claim on another floor is no claim here.
+    explorer.set_claims(vec![Waypoint { floor: 1, xy_m: [9.5, 2.0] }]);
+    assert_eq!(explorer.next(&mut planner, from).unwrap().map(|g| g.goal), Some(east.goal));
+    // Both claimed: the best of them, as if neither were.
+    explorer.set_claims(vec![Waypoint { floor: 0, xy_m: [9.5, 2.0] }, Waypoint { floor: 0, xy_m: [0.5, 2.5] }]);
+    assert_eq!(explorer.next(&mut planner, from).unwrap().map(|g| g.goal), Some(east.goal));
+}

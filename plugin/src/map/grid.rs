@@ -159,6 +159,43 @@ impl OccupancyGrid {
         self.geometry.cell_of(xy_m).map_or(Occupancy::Unknown, |c| self.get(c))
     }
 
+    /// This floor's grid with what `other` (the same floor, as another robot
+    /// mapped it) knows where this one knows nothing. The result covers both
+    /// extents on this grid's lattice and at its resolution; a cell keeps
+    /// this grid's value where that is known, and takes `other`'s at the
+    /// cell's centre where it is not.
+    pub fn filled_from(&self, other: &OccupancyGrid) -> OccupancyGrid {
+        let (g, o) = (self.geometry, other.geometry);
+        let r = g.resolution_m;
+        if !(r > 0.0 && o.resolution_m > 0.0) || o.is_empty() {
+            return self.clone();
+        }
+        // The lowest corner on this grid's lattice that holds the other's, and the highest.
+        let low = |own: f64, theirs: f64| own - ((own - theirs) / r).ceil().max(0.0) * r;
+        let origin = [low(g.origin_m[0], o.origin_m[0]), low(g.origin_m[1], o.origin_m[1])];
+        let high = |axis: usize, own: usize, theirs: usize| {
+            (g.origin_m[axis] + own as f64 * r).max(o.origin_m[axis] + theirs as f64 * o.resolution_m)
+        };
+        // Cells to the highest corner, a hair under a whole number counted as it.
+        let cells = |axis: usize, top: f64| ((top - origin[axis]) / r - 1e-6).ceil().max(1.0) as usize;
+        let geometry = GridGeometry {
+            origin_m: origin,
+            resolution_m: r,
+            cols: cells(0, high(0, g.cols, o.cols)),
+            rows: cells(1, high(1, g.rows, o.rows)),
+        };
+        let cells = (0..geometry.len())
+            .map(|i| {
+                let centre = geometry.center_of(geometry.cell_at(i));
+                match self.at(centre) {
+                    Occupancy::Unknown => other.at(centre),
+                    known => known,
+                }
+            })
+            .collect();
+        OccupancyGrid { geometry, elevation_m: self.elevation_m, cells }
+    }
+
     /// Number of cells holding `value`.
     pub fn count(&self, value: Occupancy) -> usize {
         self.cells.iter().filter(|&&c| c == value).count()
@@ -195,6 +232,37 @@ impl OccupancyGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_grid_filled_from_another_keeps_its_own_cells_and_takes_theirs_where_it_knows_nothing() {
+        // Ours: 4 x 2 cells at 0.1 m from (0, 0), free but one unknown cell and one occupied.
+        let mut ours = OccupancyGrid::unknown(GridGeometry::covering([0.0, 0.0, 0.4, 0.2], 0.1), 0.0);
+        ours.cells.fill(Occupancy::Free);
+        ours.set(CellIndex { col: 1, row: 0 }, Occupancy::Unknown);
+        ours.set(CellIndex { col: 3, row: 1 }, Occupancy::Occupied);
+        // Theirs: 0.05 m cells from (-0.2, 0.1) to (0.3, 0.35): occupied everywhere.
+        let mut theirs = OccupancyGrid::unknown(GridGeometry::covering([-0.2, 0.1, 0.3, 0.35], 0.05), 0.02);
+        theirs.cells.fill(Occupancy::Occupied);
+        let merged = ours.filled_from(&theirs);
+        let g = merged.geometry;
+        assert_eq!(g.resolution_m, 0.1);
+        assert!((g.origin_m[0] + 0.2).abs() < 1e-12 && g.origin_m[1].abs() < 1e-12, "{g:?}");
+        assert_eq!((g.cols, g.rows), (6, 4), "{g:?}");
+        assert_eq!(merged.elevation_m, 0.0);
+        // Our known cells stay as they were; our unknown cell at (0.15, 0.05) lies outside theirs.
+        assert_eq!(merged.at([0.05, 0.05]), Occupancy::Free);
+        assert_eq!(merged.at([0.35, 0.15]), Occupancy::Occupied);
+        assert_eq!(merged.at([0.15, 0.15]), Occupancy::Free);
+        assert_eq!(merged.at([0.15, 0.05]), Occupancy::Unknown);
+        // Where only they know, theirs; where neither does, unknown.
+        assert_eq!(merged.at([-0.15, 0.25]), Occupancy::Occupied);
+        assert_eq!(merged.at([0.25, 0.25]), Occupancy::Occupied);
+        assert_eq!(merged.at([-0.15, 0.05]), Occupancy::Unknown);
+        assert_eq!(merged.at([0.35, 0.35]), Occupancy::Unknown);
+        // Filled from an empty grid, a grid is itself.
+        let empty = OccupancyGrid::unknown(GridGeometry { cols: 0, rows: 0, ..theirs.geometry }, 0.0);
+        assert_eq!(ours.filled_from(&empty), ours);
+    }
 
     #[test]
     fn cells_and_centres_round_trip() {
