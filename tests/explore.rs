@@ -6,7 +6,7 @@ use std::path::Path;
 use stairway::explore::{explore, ExploreSetup, Policy};
 use stairway_sim::building::{self, SurveyedMap};
 
-use crate::common::{file_in, office, robot, stairway_ok};
+use crate::common::{file_in, fresh, office, robot, stairway_ok};
 
 #[test]
 fn spot_climbs_to_the_upper_floor_and_the_flat_policy_stays_below() {
@@ -158,4 +158,60 @@ fn a_fleet_of_zero_robots_or_with_a_bad_start_is_an_error_naming_it() {
     let setups = [ExploreSetup::new(robot("spot"), good), ExploreSetup::new(robot("spot"), bad)];
     let err = explore_fleet(b, &setups, &FleetNet::default()).err().expect("an error");
     assert!(err.to_string().contains("robot 2") && err.to_string().contains("inside a wall"), "{err}");
+}
+
+#[test]
+fn two_spots_recover_from_a_router_restart_a_cut_session_and_a_restarted_robot() {
+    use stairway::explore::fleet::{explore_fleet, Faults, FleetNet};
+    // Four simulated minutes of two Spots in the office, through three faults: the run's
+    // router closed and opened again at 60 s, the second robot's session cut at 90 s for 10 s,
+    // and the first robot's process killed at 150 s and restarted from its snapshot file.
+    let b = office();
+    let start = SurveyedMap::of(b, 0.05).place("start").unwrap();
+    let setup = |seed: u64| ExploreSetup { max_time_s: 240.0, seed, ..ExploreSetup::new(robot("spot"), start) };
+    let faults = Faults {
+        router_restart_at_s: Some(60.0),
+        cut: Some((1, 90.0, 10.0)),
+        restart: Some((0, 150.0, fresh("fleet-snapshots"))),
+    };
+    let net = FleetNet { faults, ..FleetNet::default() };
+    let fleet = explore_fleet(b, &[setup(1), setup(2)], &net).unwrap();
+    println!("{}", serde_json::to_string_pretty(&fleet.faults).unwrap());
+    println!("{}", serde_json::to_string_pretty(&fleet.report).unwrap());
+    let event = |fault: &str| fleet.faults.iter().find(|e| e.fault == fault).unwrap_or_else(|| panic!("no {fault}"));
+    let (router, cut, restart) = (event("router_restart"), event("cut"), event("restart"));
+    assert!(router.at_s >= 60.0 && router.back_s >= router.at_s, "{router:?}");
+    assert_eq!(cut.robot_id.as_deref(), Some("spot-2"));
+    assert!(cut.at_s >= 90.0 && cut.back_s - cut.at_s > 9.8 && cut.back_s - cut.at_s < 11.0, "{cut:?}");
+    assert_eq!(restart.robot_id.as_deref(), Some("spot-1"));
+    assert!(restart.at_s >= 150.0, "{restart:?}");
+    // Both robots were heard by the merger after each fault that struck them.
+    let heard = |id: &str| fleet.fleet.robots.get(id).copied().unwrap_or(0.0);
+    assert!(heard("spot-1") > router.back_unix_s && heard("spot-1") > restart.back_unix_s, "{:?}", fleet.fleet.robots);
+    assert!(heard("spot-2") > router.back_unix_s && heard("spot-2") > cut.back_unix_s, "{:?}", fleet.fleet.robots);
+    // The fleet still covers the office against its truth (two Spots, no fault: 0.89 of it).
+    let r = &fleet.report;
+    let (explored, reachable) = r.floors.iter().fold((0.0, 0.0), |a, f| (a.0 + f.explored_m2, a.1 + f.reachable_m2));
+    assert!(explored >= 0.6 * reachable, "{explored:.0} of {reachable:.0} m2");
+    // No stairway lost: every flight a robot's own maps hold at the end is in the fleet map,
+    // and the restarted robot kept what it had mapped (the main flight it had climbed).
+    let main = b.stairs.iter().find(|t| t.name == "main").unwrap();
+    let on_main = |bottom: [f64; 3]| (bottom[0] - main.foot_m[0]).hypot(bottom[1] - main.foot_m[1]) < 1.0;
+    assert_eq!(
+        fleet.fleet.stairways.iter().filter(|s| on_main(s.model.bottom_m)).count(),
+        1,
+        "{:?}",
+        fleet.fleet.stairways
+    );
+    for run in &fleet.runs {
+        for p in run.mapper.portals() {
+            let kept = fleet.fleet.stairways.iter().any(|s| {
+                let d = |a: [f64; 3], b: [f64; 3]| (a[0] - b[0]).hypot(a[1] - b[1]);
+                d(s.model.bottom_m, p.bottom_m) < 1.0 && d(s.model.top_m, p.top_m) < 1.5
+            });
+            assert!(kept, "{}: stairway {} not in the fleet map", run.report.robots[0].robot_id, p.stairway);
+        }
+    }
+    let first = &fleet.runs[0];
+    assert!(first.mapper.portals().iter().any(|p| on_main(p.bottom_m)), "spot-1 lost the main flight on its restart");
 }

@@ -141,8 +141,11 @@ fn run_one(args: &ExploreArgs, building: &Building, survey: &SurveyedMap, setup:
 
 /// A fleet's run: the fleet's report, and each robot's outputs in a folder named by its id.
 fn run_fleet(args: &ExploreArgs, building: &Building, survey: &SurveyedMap, setups: &[ExploreSetup]) -> Result<()> {
-    let net =
-        FleetNet { connect: args.connect.iter().cloned().collect(), listen: args.listen.iter().cloned().collect() };
+    let net = FleetNet {
+        connect: args.connect.iter().cloned().collect(),
+        listen: args.listen.iter().cloned().collect(),
+        ..FleetNet::default()
+    };
     if !args.json {
         println!("a fleet of {} robots, {:.0} s simulated at most ...", setups.len(), args.max_time);
     }

@@ -34,7 +34,7 @@ use crate::live::fleet::{parse_fleet, FleetConfig};
 use crate::live::keys::{robot_key, robot_of, topic_key, FLEET, ROOT};
 use crate::live::ros_out::{grid_of, map_msg};
 use crate::live::schema::FleetStairway;
-use crate::live::session::zenoh_error;
+use crate::live::session::{zenoh_error, ZenohArgs};
 use crate::pipeline::{judge_all, Findings};
 use crate::ros::msgs::{self, types, OccupancyGridMsg, Time};
 
@@ -86,6 +86,12 @@ impl SimClock {
         }
     }
 
+    /// The slowest running robot's time; infinite when all have stopped.
+    pub fn slowest(&self) -> f64 {
+        let times = self.times.lock().unwrap_or_else(|e| e.into_inner());
+        times.iter().copied().fold(f64::INFINITY, f64::min)
+    }
+
     /// Robot `i` has stopped: the others no longer wait for it.
     pub fn stopped(&self, i: usize) {
         let mut times = self.times.lock().unwrap_or_else(|e| e.into_inner());
@@ -133,32 +139,103 @@ pub struct FleetLink {
     id: String,
     index: usize,
     clock: Arc<SimClock>,
-    session: Session,
+    zenoh: ZenohArgs,
+    /// The session and its subscribers; `None` while the link is cut.
+    session: Option<(Session, Vec<Subscriber<()>>)>,
     heard: Arc<Mutex<Heard>>,
-    _subscribers: Vec<Subscriber<()>>,
     grids_sent_s: Option<f64>,
+    /// A cut to make: the session closed from the first simulated time to the second.
+    cut: Option<(f64, f64)>,
+    /// Cuts made: when the session closed and when it opened again \[s of
+    /// simulated time\], and then in Unix time.
+    cuts: Vec<(f64, f64, f64)>,
+    /// Where the robot's mapper is saved at every plan, as a node saves its
+    /// state, and when its process is killed and restarted from it.
+    snapshot: Option<(std::path::PathBuf, Option<f64>)>,
+    /// When the robot was restarted from its snapshot \[s of simulated time\], and in Unix time.
+    restarts: Vec<(f64, f64)>,
 }
 
 impl FleetLink {
-    /// Robot `index` of the fleet, as `id`, on `session`.
-    pub fn open(id: &str, index: usize, clock: Arc<SimClock>, session: Session) -> Result<Self> {
+    /// Robot `index` of the fleet, as `id`, on a session `zenoh` opens.
+    pub fn open(id: &str, index: usize, clock: Arc<SimClock>, zenoh: ZenohArgs) -> Result<Self> {
         let heard = Arc::new(Mutex::new(Heard::default()));
-        let mut subscribers = Vec::new();
-        let on = |key: String, take: fn(&str, &Sample, &mut Heard, &str)| -> Result<Subscriber<()>> {
-            let (heard, own) = (heard.clone(), id.to_owned());
-            session
-                .declare_subscriber(key)
-                .callback(move |sample: Sample| {
-                    let mut h = heard.lock().unwrap_or_else(|e| e.into_inner());
-                    take(sample.key_expr().as_str(), &sample, &mut h, &own);
-                })
-                .wait()
-                .map_err(zenoh_error)
+        let session = Some(connect(&zenoh, id, &heard)?);
+        Ok(Self {
+            id: id.to_owned(),
+            index,
+            clock,
+            zenoh,
+            session,
+            heard,
+            grids_sent_s: None,
+            cut: None,
+            cuts: Vec::new(),
+            snapshot: None,
+            restarts: Vec::new(),
+        })
+    }
+
+    /// Saves the robot's mapper in `path` at every plan, and (with
+    /// `restart_at_s`) kills the robot's process then: its mapper is
+    /// restored from the file, its session opened anew, and it starts to
+    /// choose goals afresh, its body where it was.
+    pub fn keep_snapshot(&mut self, path: std::path::PathBuf, restart_at_s: Option<f64>) {
+        self.snapshot = Some((path, restart_at_s));
+    }
+
+    /// When the robot was restarted from its snapshot, in simulated and in Unix time.
+    pub fn restarts(&self) -> &[(f64, f64)] {
+        &self.restarts
+    }
+
+    /// At a plan: saves `mapper`; when its restart is due, replaces it by
+    /// the one restored from the file and reopens the session. Returns
+    /// whether it restarted.
+    pub fn upkeep(&mut self, mapper: &mut StairwayMapper, time_s: f64) -> Result<bool> {
+        use crate::live::snapshot::{self, Stored};
+        let Some((path, restart_at)) = self.snapshot.clone() else { return Ok(false) };
+        if restart_at.is_some_and(|t| time_s >= t) {
+            let stored = snapshot::read(&path)?;
+            *mapper = StairwayMapper::restore(stairway_plugin::MapperConfig::default(), stored.mapper)
+                .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+            self.disconnect();
+            self.session = Some(connect(&self.zenoh, &self.id, &self.heard)?);
+            self.grids_sent_s = None;
+            self.snapshot = Some((path, None));
+            self.restarts.push((time_s, crate::live::fleet::unix_now_s()));
+            return Ok(true);
+        }
+        let stored = Stored {
+            robot_id: self.id.clone(),
+            saved_s: crate::live::fleet::unix_now_s(),
+            stairways: Vec::new(),
+            mapper: mapper.snapshot().map_err(|e| anyhow!("{}: snapshot: {e}", self.id))?,
         };
-        subscribers.push(on(format!("*/{ROOT}/*/map"), take_grid)?);
-        subscribers.push(on(format!("{ROOT}/*/goal"), take_claim)?);
-        subscribers.push(on(robot_key(FLEET, "stairways"), take_fleet)?);
-        Ok(Self { id: id.to_owned(), index, clock, session, heard, _subscribers: subscribers, grids_sent_s: None })
+        snapshot::write(&path, &stored)?;
+        Ok(false)
+    }
+
+    /// Closes the session, if open.
+    fn disconnect(&mut self) {
+        if let Some((session, subscribers)) = self.session.take() {
+            drop(subscribers);
+            if let Err(e) = session.close().wait() {
+                tracing::warn!("{}: closing its session: {e}", self.id);
+            }
+        }
+    }
+
+    /// Cuts the link at `from_s` for `for_s` simulated seconds: the session
+    /// closes, and opens again with its subscriptions, as after a network
+    /// outage; what the robot heard before stays.
+    pub fn cut_at(&mut self, from_s: f64, for_s: f64) {
+        self.cut = Some((from_s, from_s + for_s));
+    }
+
+    /// The cuts made so far: when the session closed and opened again, and then in Unix time.
+    pub fn cuts(&self) -> &[(f64, f64, f64)] {
+        &self.cuts
     }
 
     /// This robot's id.
@@ -166,9 +243,30 @@ impl FleetLink {
         &self.id
     }
 
-    /// This robot has reached `time_s`: waits for the fleet's time.
-    pub fn reached(&self, time_s: f64) {
+    /// This robot has reached `time_s`: waits for the fleet's time, and
+    /// cuts or restores the link when a cut says so.
+    pub fn reached(&mut self, time_s: f64) {
         self.clock.reached(self.index, time_s);
+        let Some((from, to)) = self.cut else { return };
+        if time_s >= from && self.session.is_some() {
+            self.disconnect();
+            self.cuts.push((time_s, f64::NAN, f64::NAN));
+        }
+        if time_s >= to && self.session.is_none() {
+            match connect(&self.zenoh, &self.id, &self.heard) {
+                Ok(link) => {
+                    self.session = Some(link);
+                    self.cut = None;
+                    // Everything goes out again at once.
+                    self.grids_sent_s = None;
+                    if let Some(c) = self.cuts.last_mut() {
+                        (c.1, c.2) = (time_s, crate::live::fleet::unix_now_s());
+                    }
+                }
+                // Tried again at the next step.
+                Err(e) => tracing::warn!("{}: reopening its session: {e:#}", self.id),
+            }
+        }
     }
 
     /// Tells the others what this robot's mapper holds: its stairways every
@@ -208,8 +306,10 @@ impl FleetLink {
         }
     }
 
+    /// Puts `bytes` on `key`; nothing while the link is cut.
     fn put(&self, key: String, bytes: Vec<u8>) {
-        if let Err(e) = self.session.put(&key, bytes).wait() {
+        let Some((session, _)) = &self.session else { return };
+        if let Err(e) = session.put(&key, bytes).wait() {
             tracing::warn!("{key}: {e}");
         }
     }
@@ -238,6 +338,18 @@ impl FleetLink {
                 p
             })
             .collect()
+    }
+
+    /// Anchors the ends of `own` portals that rest on no floor of the robot's
+    /// own maps on the floors of `grids` that the others mapped there: a
+    /// flight whose far floor another robot explores leads to a known floor,
+    /// not to a new one.
+    pub fn anchor(own: &mut [Portal], grids: &[OccupancyGrid]) {
+        let floor_of = |z: f64| grids.iter().position(|g| (g.elevation_m - z).abs() < SAME_FLOOR_M);
+        for p in own {
+            p.bottom_floor = p.bottom_floor.or_else(|| floor_of(p.bottom_m[2]));
+            p.top_floor = p.top_floor.or_else(|| floor_of(p.top_m[2]));
+        }
     }
 
     /// The goals the other robots hold now, on the floors of `grids`.
@@ -272,6 +384,28 @@ impl Drop for FleetLink {
         // A robot whose run failed must not hold the others up.
         self.clock.stopped(self.index);
     }
+}
+
+/// Opens robot `id`'s session and declares what it listens to, into `heard`.
+fn connect(zenoh: &ZenohArgs, id: &str, heard: &Arc<Mutex<Heard>>) -> Result<(Session, Vec<Subscriber<()>>)> {
+    let session = zenoh.open()?;
+    let on = |key: String, take: fn(&str, &Sample, &mut Heard, &str)| -> Result<Subscriber<()>> {
+        let (heard, own) = (heard.clone(), id.to_owned());
+        session
+            .declare_subscriber(key)
+            .callback(move |sample: Sample| {
+                let mut h = heard.lock().unwrap_or_else(|e| e.into_inner());
+                take(sample.key_expr().as_str(), &sample, &mut h, &own);
+            })
+            .wait()
+            .map_err(zenoh_error)
+    };
+    let subscribers = vec![
+        on(format!("*/{ROOT}/*/map"), take_grid)?,
+        on(format!("{ROOT}/*/goal"), take_claim)?,
+        on(robot_key(FLEET, "stairways"), take_fleet)?,
+    ];
+    Ok((session, subscribers))
 }
 
 /// `own`'s floors each filled from `theirs` on the same level, then the
@@ -363,6 +497,37 @@ pub struct FleetNet {
     pub connect: Vec<String>,
     /// Endpoints the run's own router listens on; empty: a free port on loopback.
     pub listen: Vec<String>,
+    /// Faults to inject, to show that the fleet recovers from them.
+    pub faults: Faults,
+}
+
+/// Faults injected into a fleet's run.
+#[derive(Clone, Debug, Default)]
+pub struct Faults {
+    /// The run's own router is closed and opened again on its endpoints
+    /// once the slowest robot reaches this simulated time \[s\].
+    pub router_restart_at_s: Option<f64>,
+    /// Robot `.0`'s session is cut at simulated time `.1` for `.2` seconds.
+    pub cut: Option<(usize, f64, f64)>,
+    /// Robot `.0`'s process is killed at simulated time `.1` and restarted
+    /// from the snapshot it keeps (in the folder `.2`).
+    pub restart: Option<(usize, f64, std::path::PathBuf)>,
+}
+
+/// A fault a fleet's run went through.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FaultEvent {
+    /// `router_restart`, `cut` or `restart`.
+    pub fault: &'static str,
+    /// The robot it struck; `None` for the router.
+    pub robot_id: Option<String>,
+    /// When it struck, and when what it struck was back \[s of simulated time\].
+    pub at_s: f64,
+    /// When it was back.
+    pub back_s: f64,
+    /// When it was back, in Unix time \[s\]: the fleet merger's last word
+    /// from a robot later than this was sent after the fault.
+    pub back_unix_s: f64,
 }
 
 /// What a fleet's run leaves: each robot's run, and the fleet's report.
@@ -374,6 +539,8 @@ pub struct FleetRun {
     pub runs: Vec<super::ExploreRun>,
     /// The fleet merger's map at the end.
     pub fleet: crate::live::schema::FleetState,
+    /// The faults injected, as they happened.
+    pub faults: Vec<FaultEvent>,
 }
 
 /// Explores `building` with one robot per setup, each in a thread of its
@@ -382,7 +549,6 @@ pub struct FleetRun {
 /// The robots' ids are their profiles' names and their place in the fleet
 /// (`spot-1`, `wheelchair-2`).
 pub fn explore_fleet(building: &super::Building, setups: &[super::ExploreSetup], net: &FleetNet) -> Result<FleetRun> {
-    use crate::live::session::ZenohArgs;
     if setups.is_empty() {
         anyhow::bail!("a fleet of zero robots: give at least one robot file");
     }
@@ -397,19 +563,24 @@ pub fn explore_fleet(building: &super::Building, setups: &[super::ExploreSetup],
             true => vec![format!("tcp/127.0.0.1:{}", free_loopback_port()?)],
             false => net.listen.clone(),
         };
-        (Some(ZenohArgs::loopback(&listen, &[]).with_mode("router").open()?), listen)
+        (Some(open_router(&listen)?), listen)
+    } else if net.faults.router_restart_at_s.is_some() {
+        anyhow::bail!("a router restart needs the run's own router, not --connect");
     } else {
         (None, net.connect.clone())
     };
-    let client = || ZenohArgs::loopback(&[], &endpoints).with_mode("client").open();
-    let merger = crate::live::fleet::FleetService::start(client()?, FleetConfig::default())?;
+    let client = ZenohArgs::loopback(&[], &endpoints).with_mode("client");
+    let merger = crate::live::fleet::FleetService::start(client.open()?, FleetConfig::default())?;
     let clock = Arc::new(SimClock::new(setups.len()));
-    let links = setups
+    let mut links = setups
         .iter()
         .enumerate()
-        .map(|(i, s)| FleetLink::open(&format!("{}-{}", s.robot.name, i + 1), i, clock.clone(), client()?))
+        .map(|(i, s)| FleetLink::open(&format!("{}-{}", s.robot.name, i + 1), i, clock.clone(), client.clone()))
         .collect::<Result<Vec<_>>>()?;
-    let results: Vec<Result<super::ExploreRun>> = std::thread::scope(|scope| {
+    inject(&mut links, &net.faults)?;
+    let router = Mutex::new(router);
+    let (results, restarted): (Vec<_>, _) = std::thread::scope(|scope| {
+        let watcher = scope.spawn(|| restart_router(&router, &endpoints, &clock, net.faults.router_restart_at_s));
         let handles: Vec<_> = setups
             .iter()
             .zip(&worlds)
@@ -418,19 +589,103 @@ pub fn explore_fleet(building: &super::Building, setups: &[super::ExploreSetup],
                 scope.spawn(move || super::run_one(building, world, setup, Some(link), &mut |_, _| {}))
             })
             .collect();
-        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(anyhow!("a robot's thread panicked")))).collect()
+        let results = handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|_| Err(anyhow!("a robot's thread panicked"))))
+            .collect();
+        (results, watcher.join().unwrap_or(None))
     });
     let fleet = merger.shutdown()?;
-    if let Some(r) = router {
+    if let Some(r) = router.into_inner().unwrap_or_else(|e| e.into_inner()) {
         r.close().wait().map_err(zenoh_error)?;
     }
-    let runs = results
-        .into_iter()
-        .enumerate()
-        .map(|(i, r)| r.map_err(|e| anyhow!("robot {}: {e:#}", i + 1)))
-        .collect::<Result<Vec<_>>>()?;
+    let mut faults: Vec<FaultEvent> = restarted.into_iter().collect();
+    let mut runs = Vec::new();
+    for (i, result) in results.into_iter().enumerate() {
+        let (run, link) = result.map_err(|e| anyhow!("robot {}: {e:#}", i + 1))?;
+        if let Some(link) = link {
+            let id = Some(link.id().to_owned());
+            let cuts = link.cuts().iter().map(|&(at_s, back_s, unix)| ("cut", at_s, back_s, unix));
+            let restarts = link.restarts().iter().map(|&(t, unix)| ("restart", t, t, unix));
+            faults.extend(cuts.chain(restarts).map(|(fault, at_s, back_s, back_unix_s)| FaultEvent {
+                fault,
+                robot_id: id.clone(),
+                at_s,
+                back_s,
+                back_unix_s,
+            }));
+        }
+        runs.push(run);
+    }
     let report = super::report::fleet_report(&runs, &worlds, wall.elapsed().as_secs_f64());
-    Ok(FleetRun { report, runs, fleet })
+    Ok(FleetRun { report, runs, fleet, faults })
+}
+
+/// The run's own router, listening on `listen`.
+fn open_router(listen: &[String]) -> Result<Session> {
+    ZenohArgs::loopback(listen, &[]).with_mode("router").open()
+}
+
+/// Sets up the faults that strike one robot.
+fn inject(links: &mut [FleetLink], faults: &Faults) -> Result<()> {
+    let n = links.len();
+    let missing = |i: usize| anyhow!("a fault on robot {} of a fleet of {n}", i + 1);
+    if let Some((i, from_s, for_s)) = faults.cut {
+        links.get_mut(i).ok_or_else(|| missing(i))?.cut_at(from_s, for_s);
+    }
+    if let Some((i, at_s, folder)) = &faults.restart {
+        let link = links.get_mut(*i).ok_or_else(|| missing(*i))?;
+        std::fs::create_dir_all(folder).map_err(|e| anyhow!("{}: {e}", folder.display()))?;
+        let path = folder.join(format!("{}.snapshot", link.id()));
+        link.keep_snapshot(path, Some(*at_s));
+    }
+    Ok(())
+}
+
+/// Once the slowest robot reaches `at_s`, closes the run's router and opens
+/// it again on the same endpoints (retried while the port is still held).
+fn restart_router(
+    router: &Mutex<Option<Session>>,
+    endpoints: &[String],
+    clock: &SimClock,
+    at_s: Option<f64>,
+) -> Option<FaultEvent> {
+    // How long a closed router's port may stay held, in tries a tenth of a second apart.
+    const TRIES: usize = 100;
+    let at_s = at_s?;
+    let struck = loop {
+        let t = clock.slowest();
+        if t.is_infinite() {
+            return None;
+        }
+        if t >= at_s {
+            break t;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut slot = router.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(old) = slot.take() {
+        if let Err(e) = old.close().wait() {
+            tracing::warn!("closing the fleet's router: {e}");
+        }
+    }
+    for _ in 0..TRIES {
+        match open_router(endpoints) {
+            Ok(session) => {
+                *slot = Some(session);
+                return Some(FaultEvent {
+                    fault: "router_restart",
+                    robot_id: None,
+                    at_s: struck,
+                    back_s: clock.slowest(),
+                    back_unix_s: crate::live::fleet::unix_now_s(),
+                });
+            }
+            Err(_) => std::thread::sleep(std::time::Duration::from_millis(100)),
+        }
+    }
+    tracing::warn!("the fleet's router did not open again on {}", endpoints.join(", "));
+    None
 }
 
 #[cfg(test)]

@@ -176,17 +176,18 @@ struct Driver<'a> {
 /// time and the explored fraction after each plan.
 pub fn explore(building: &Building, setup: &ExploreSetup, progress: &mut dyn FnMut(f64, f64)) -> Result<ExploreRun> {
     let world = World::new(building, &setup.robot, setup.start)?;
-    run_one(building, &world, setup, None, progress)
+    Ok(run_one(building, &world, setup, None, progress)?.0)
 }
 
-/// One robot's run in `world`, alone or (with `fleet`) as one of a fleet.
+/// One robot's run in `world`, alone or (with `fleet`) as one of a fleet,
+/// and its link to the fleet at the end.
 fn run_one(
     building: &Building,
     world: &World,
     setup: &ExploreSetup,
     fleet: Option<fleet::FleetLink>,
     progress: &mut dyn FnMut(f64, f64),
-) -> Result<ExploreRun> {
+) -> Result<(ExploreRun, Option<fleet::FleetLink>)> {
     let wall = Instant::now();
     if !(setup.frame_rate_hz > 0.0 && setup.replan_s > 0.0 && setup.max_time_s >= 0.0) {
         bail!("frame rate, replanning period and time limit must be positive");
@@ -237,8 +238,8 @@ fn run_one(
         f.stop(driver.robot.time_s());
     }
     let report = driver.report(wall.elapsed().as_secs_f64());
-    let Driver { mapper, path, moments, .. } = driver;
-    Ok(ExploreRun { report, mapper, path, moments })
+    let Driver { mapper, path, moments, fleet, .. } = driver;
+    Ok((ExploreRun { report, mapper, path, moments }, fleet))
 }
 
 /// The camera on a robot of `profile`: its height, level.
@@ -270,7 +271,7 @@ impl Driver<'_> {
     fn step(&mut self, forward_m: f64, turn_rad: f64, rise_m: f64, pitch_rad: f64) {
         let dt = 1.0 / self.setup.frame_rate_hz;
         self.robot.step(forward_m, turn_rad, rise_m, pitch_rad, dt);
-        if let Some(f) = &self.fleet {
+        if let Some(f) = &mut self.fleet {
             f.reached(self.robot.time_s());
         }
         let depth = self.robot.render(self.world.renderer(), &self.camera, &self.noise);
@@ -338,6 +339,12 @@ impl Driver<'_> {
         // The flight it last rode, and which way: the way back from where it leads nowhere.
         let mut came_by: Option<(Portal, bool)> = None;
         while self.robot.time_s() < self.setup.max_time_s {
+            if self.fleet_upkeep()? {
+                // A process started anew: its explorer's memory is gone, and it looks around first.
+                explorer = Explorer::new(self.setup.explore.clone());
+                came_by = None;
+                looked_around_at = None;
+            }
             let own = self.mapper.floor_grids();
             let shared = self.fleet_view(&own);
             self.log_coverage(shared.as_deref().unwrap_or(&own), progress);
@@ -441,6 +448,7 @@ impl Driver<'_> {
         let grids = shared.unwrap_or(own);
         if let Some(f) = &self.fleet {
             if self.setup.policy != Policy::Flat {
+                fleet::FleetLink::anchor(&mut portals, &grids);
                 let theirs = f.fleet_portals(&portals, &grids);
                 portals.extend(theirs);
             }
@@ -455,6 +463,16 @@ impl Driver<'_> {
         // A start the planner refuses is no goal from here, as none is.
         let next = explorer.next(&mut planner, from);
         Ok(next.ok().flatten().map(|g| (g, planner)))
+    }
+
+    /// In a fleet, saves the robot's snapshot, or restarts it from the
+    /// snapshot when that fault is due ([`fleet::FleetLink::upkeep`]).
+    fn fleet_upkeep(&mut self) -> Result<bool> {
+        let time_s = self.robot.time_s();
+        match self.fleet.as_mut() {
+            Some(f) => f.upkeep(&mut self.mapper, time_s),
+            None => Ok(false),
+        }
     }
 
     /// In a fleet, shares this robot's maps and returns `own` with what the

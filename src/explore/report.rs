@@ -43,6 +43,10 @@ pub struct RobotSummary {
     /// Of those, the floors it never stood on: for a robot that may not
     /// climb, the floors it knows of (from the fleet) but cannot reach.
     pub floors_not_reached: Vec<String>,
+    /// The building's flights it rode, by name, in the order ridden
+    /// (`up` or `down` after each), whether its own mapper or the fleet's
+    /// held the stairway.
+    pub flights_ridden: Vec<String>,
     /// How far its believed position ended from the true one \[m\].
     pub pose_error_m: f64,
     /// Frames whose alignment to the walls corrected its odometry.
@@ -181,6 +185,11 @@ impl Driver<'_> {
                 distance_m: self.robot.distance_m(),
                 floors_known,
                 floors_not_reached,
+                flights_ridden: self
+                    .rides
+                    .iter()
+                    .map(|(name, up)| format!("{name} {}", if *up { "up" } else { "down" }))
+                    .collect(),
                 pose_error_m: {
                     let (t, b) = (self.robot.truth(), self.pose());
                     (t.x - b.x).hypot(t.y - b.y)
@@ -287,6 +296,16 @@ pub(super) fn fleet_report(runs: &[super::ExploreRun], worlds: &[super::World], 
                 }
             }
             None => stairways.push(s.clone()),
+        }
+    }
+    // A robot may ride a flight it knows only from the fleet's map, which its own report leaves out.
+    for s in &mut stairways {
+        for robot in runs.iter().flat_map(|r| &r.report.robots) {
+            let rode =
+                |f: &String| s.truth_name.as_ref().is_some_and(|n| f.rsplit_once(' ').is_some_and(|(f, _)| f == n));
+            if robot.flights_ridden.iter().any(rode) && !s.used_by.contains(&robot.robot_id) {
+                s.used_by.push(robot.robot_id.clone());
+            }
         }
     }
     ExploreReport {
