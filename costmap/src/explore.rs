@@ -145,10 +145,22 @@ impl Explorer {
     }
 
     /// The goals other robots of a fleet are going for now, on this robot's
-    /// floors: candidates within [`ExploreConfig::claim_radius_m`] of one are
-    /// taken only when nothing else is left.
+    /// floors: a frontier or a drop's edge within
+    /// [`ExploreConfig::claim_radius_m`] of one is taken only when nothing
+    /// else is left, a frontier's gain is shared with the robots whose goals
+    /// are on its floor, and an unexplored floor's with those going for the
+    /// same crossing.
     pub fn set_claims(&mut self, claims: Vec<Waypoint>) {
         self.claims = claims;
+    }
+
+    /// How many robots share a gain: this one, and each other robot whose
+    /// claimed goal is `on` it (on the frontier's floor; at a flight's
+    /// crossing, for the floor beyond). A gain is divided among them, as the
+    /// others will map part of it, so that a robot on a floor others already
+    /// explore turns sooner to one no one does.
+    fn crowding(&self, on: impl Fn(&Waypoint) -> bool) -> f64 {
+        1.0 + self.claims.iter().filter(|w| on(w)).count() as f64
     }
 
     /// Whether the place has been given up.
@@ -170,7 +182,11 @@ impl Explorer {
             self.claims.iter().any(|w| near(w, &at, c.claim_radius_m))
         };
         let mut consider = |utility: f64, node: usize, target: ExploreTarget, look: [f64; 2]| {
-            let slot = if claimed(node) { &mut best_claimed } else { &mut best };
+            // A place to map that another robot goes for is left to it; a crossing or a look at a
+            // flight is shared through `crowding` instead (a robot that may not climb a flight may
+            // stand at its foot to look at it).
+            let mapping = matches!(target, ExploreTarget::Frontier { .. } | ExploreTarget::Overlook { .. });
+            let slot = if mapping && claimed(node) { &mut best_claimed } else { &mut best };
             if utility.is_finite()
                 && slot.as_ref().is_none_or(|b: &(f64, usize, ExploreTarget, [f64; 2])| utility > b.0)
             {
@@ -185,7 +201,8 @@ impl Explorer {
                 continue;
             }
             let length_m = f.cells as f64 * planner.resolution_m(f.floor);
-            consider(length_m - c.travel_weight * cost, node, ExploreTarget::Frontier { length_m }, f.centroid_m);
+            let gain = length_m / self.crowding(|w| w.floor == f.floor);
+            consider(gain - c.travel_weight * cost, node, ExploreTarget::Frontier { length_m }, f.centroid_m);
         }
         if planner.robot().may_descend {
             self.consider_overlooks(planner, &costs, &mut consider);
@@ -202,7 +219,10 @@ impl Explorer {
             if let Some((node, up, cross)) = crossing.filter(|(n, ..)| !self.given_up(&planner.waypoint_of(*n))) {
                 let far = if up { p.top_m } else { p.bottom_m };
                 let target = ExploreTarget::NewFloor { stairway: p.stairway, up };
-                consider(c.new_floor_gain_m - c.travel_weight * (costs[node] + cross), node, target, [far[0], far[1]]);
+                // Another robot going for this crossing will explore the floor beyond.
+                let at = planner.waypoint_of(node);
+                let gain = c.new_floor_gain_m / self.crowding(|w| near(w, &at, c.claim_radius_m));
+                consider(gain - c.travel_weight * (costs[node] + cross), node, target, [far[0], far[1]]);
             }
             let end = [foot, head].into_iter().flatten().min_by(|a, b| costs[*a].total_cmp(&costs[*b]));
             self.consider_inspect(planner, p, end, &costs, &mut consider);

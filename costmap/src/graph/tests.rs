@@ -324,3 +324,33 @@ fn a_goal_another_robot_has_claimed_is_left_to_it_while_another_is_left() {
     explorer.set_claims(vec![Waypoint { floor: 0, xy_m: [9.5, 2.0] }, Waypoint { floor: 0, xy_m: [0.5, 2.5] }]);
     assert_eq!(explorer.next(&mut planner, from).unwrap().map(|g| g.goal), Some(east.goal));
 }
+
+#[test]
+fn a_robot_whose_floor_another_robot_explores_turns_sooner_to_a_floor_no_one_does() {
+    use crate::explore::{ExploreConfig, ExploreTarget, Explorer};
+    // A 20 x 5 m floor known but for an 8 m strip along its north edge (a frontier worth
+    // 8 m), and 4 m from the robot the foot of a flight to a floor no one has mapped (worth
+    // 20 m, less the climb's cost: 4.2 here, less than the frontier's 6.5 alone).
+    let mut cells = vec![Occupancy::Free; 400];
+    for col in 20..36 {
+        cells[9 * 40 + col] = Occupancy::Unknown;
+    }
+    let mut up = portal(0, 1, [18.0, 1.0], [18.0, 4.0], 0.15);
+    up.top_floor = None;
+    let grids = vec![floor(40, 10, 0.0, cells)];
+    let mut planner = FloorPlanner::new(grids, vec![up], robot(0.2, false), VerdictConfig::default()).unwrap();
+    let from = Waypoint { floor: 0, xy_m: [14.0, 1.0] };
+    let mut explorer = Explorer::new(ExploreConfig::default());
+    let alone = explorer.next(&mut planner, from).unwrap().expect("a goal");
+    assert!(matches!(alone.target, ExploreTarget::Frontier { .. }), "alone, the frontier: {alone:?}");
+    // Another robot goes for a goal at the floor's far west end, away from the frontier and
+    // the flight: the frontier's worth is shared (4 m, 2.5 less its way), the floor above is worth more.
+    explorer.set_claims(vec![Waypoint { floor: 0, xy_m: [0.5, 0.5] }]);
+    let shared = explorer.next(&mut planner, from).unwrap().expect("a goal");
+    assert!(matches!(shared.target, ExploreTarget::NewFloor { up: true, .. }), "shared, the new floor: {shared:?}");
+    // Another robot goes for the flight's foot: the floor beyond is its to explore, and this one
+    // keeps to the frontier.
+    explorer.set_claims(vec![Waypoint { floor: 0, xy_m: [18.0, 1.0] }]);
+    let beyond = explorer.next(&mut planner, from).unwrap().expect("a goal");
+    assert!(matches!(beyond.target, ExploreTarget::Frontier { .. }), "the frontier: {beyond:?}");
+}
