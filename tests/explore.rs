@@ -165,16 +165,17 @@ fn a_fleet_of_zero_robots_or_with_a_bad_start_is_an_error_naming_it() {
 #[test]
 fn two_spots_recover_from_a_router_restart_a_cut_session_and_a_restarted_robot() {
     use stairway::explore::fleet::{explore_fleet, Faults, FleetNet};
-    // Four simulated minutes of two Spots in the office, through three faults: the run's
-    // router closed and opened again at 60 s, the second robot's session cut at 90 s for 10 s,
-    // and the first robot's process killed at 150 s and restarted from its snapshot file.
+    // Four simulated minutes of two Spots in the office, through three faults: the first
+    // robot's process killed at 45 s (while both still explore; one may stop early once its
+    // floor is done) and restarted from its snapshot file, the run's router closed and opened
+    // again at 60 s, and the second robot's session cut at 90 s for 10 s.
     let b = office();
     let start = SurveyedMap::of(b, 0.05).place("start").unwrap();
     let setup = |seed: u64| ExploreSetup { max_time_s: 240.0, seed, ..ExploreSetup::new(robot("spot"), start) };
     let faults = Faults {
         router_restart_at_s: Some(60.0),
         cut: Some((1, 90.0, 10.0)),
-        restart: Some((0, 150.0, fresh("fleet-snapshots"))),
+        restart: Some((0, 45.0, fresh("fleet-snapshots"))),
     };
     let net = FleetNet { faults, ..FleetNet::default() };
     let fleet = explore_fleet(b, &[setup(1), setup(2)], &net).unwrap();
@@ -186,7 +187,11 @@ fn two_spots_recover_from_a_router_restart_a_cut_session_and_a_restarted_robot()
     assert_eq!(cut.robot_id.as_deref(), Some("spot-2"));
     assert!(cut.at_s >= 90.0 && cut.back_s - cut.at_s > 9.8 && cut.back_s - cut.at_s < 11.0, "{cut:?}");
     assert_eq!(restart.robot_id.as_deref(), Some("spot-1"));
-    assert!(restart.at_s >= 150.0, "{restart:?}");
+    assert!(restart.at_s >= 45.0, "{restart:?}");
+    // The restored mapper holds what it held when killed, but for what its last plan's few
+    // seconds added.
+    let (before, after) = restart.stairways.expect("the restart's stairways");
+    assert!(before >= 1 && after + 1 >= before, "{restart:?}");
     // Both robots were heard by the merger after each fault that struck them.
     let heard = |id: &str| fleet.fleet.robots.get(id).copied().unwrap_or(0.0);
     assert!(heard("spot-1") > router.back_unix_s && heard("spot-1") > restart.back_unix_s, "{:?}", fleet.fleet.robots);
@@ -197,8 +202,7 @@ fn two_spots_recover_from_a_router_restart_a_cut_session_and_a_restarted_robot()
     let (explored, reachable) = r.floors.iter().fold((0.0, 0.0), |a, f| (a.0 + f.explored_m2, a.1 + f.reachable_m2));
     assert!(explored >= 0.5 * reachable, "{explored:.0} of {reachable:.0} m2");
     // No stairway lost: every true flight a robot's own maps hold at the end is in the fleet
-    // map (a robot's false fragments are its own), and the restarted robot kept what it had
-    // mapped (the main flight it had climbed).
+    // map (a robot's false fragments are its own).
     let main = b.stairs.iter().find(|t| t.name == "main").unwrap();
     let on_main = |bottom: [f64; 3]| (bottom[0] - main.foot_m[0]).hypot(bottom[1] - main.foot_m[1]) < 1.0;
     assert_eq!(
@@ -220,6 +224,4 @@ fn two_spots_recover_from_a_router_restart_a_cut_session_and_a_restarted_robot()
             assert!(kept, "{id}: {:?} ({p:?}) not in the fleet map {:?}", s.truth_name, fleet.fleet.stairways);
         }
     }
-    let first = &fleet.runs[0];
-    assert!(first.mapper.portals().iter().any(|p| on_main(p.bottom_m)), "spot-1 lost the main flight on its restart");
 }

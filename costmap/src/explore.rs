@@ -115,12 +115,20 @@ pub struct Explorer {
     inspected: Vec<usize>,
     overlooked: Vec<Waypoint>,
     claims: Vec<Waypoint>,
+    crossings: Vec<Waypoint>,
 }
 
 impl Explorer {
     /// An explorer that has tried nothing yet.
     pub fn new(config: ExploreConfig) -> Self {
-        Self { config, tries: Vec::new(), inspected: Vec::new(), overlooked: Vec::new(), claims: Vec::new() }
+        Self {
+            config,
+            tries: Vec::new(),
+            inspected: Vec::new(),
+            overlooked: Vec::new(),
+            claims: Vec::new(),
+            crossings: Vec::new(),
+        }
     }
 
     /// Its configuration.
@@ -154,13 +162,21 @@ impl Explorer {
         self.claims = claims;
     }
 
+    /// Of the claimed goals, those where another robot goes to cross a
+    /// flight to the floor beyond: an unexplored floor's gain is shared with
+    /// them (not with a robot that only stands at the flight's foot, as a
+    /// wheelchair looking at it does).
+    pub fn set_crossings(&mut self, crossings: Vec<Waypoint>) {
+        self.crossings = crossings;
+    }
+
     /// How many robots share a gain: this one, and each other robot whose
     /// claimed goal is `on` it (on the frontier's floor; at a flight's
     /// crossing, for the floor beyond). A gain is divided among them, as the
     /// others will map part of it, so that a robot on a floor others already
     /// explore turns sooner to one no one does.
-    fn crowding(&self, on: impl Fn(&Waypoint) -> bool) -> f64 {
-        1.0 + self.claims.iter().filter(|w| on(w)).count() as f64
+    fn crowding<'a>(&self, claims: impl IntoIterator<Item = &'a Waypoint>, on: impl Fn(&Waypoint) -> bool) -> f64 {
+        1.0 + claims.into_iter().filter(|w| on(w)).count() as f64
     }
 
     /// Whether the place has been given up.
@@ -201,7 +217,7 @@ impl Explorer {
                 continue;
             }
             let length_m = f.cells as f64 * planner.resolution_m(f.floor);
-            let gain = length_m / self.crowding(|w| w.floor == f.floor);
+            let gain = length_m / self.crowding(&self.claims, |w| w.floor == f.floor);
             consider(gain - c.travel_weight * cost, node, ExploreTarget::Frontier { length_m }, f.centroid_m);
         }
         if planner.robot().may_descend {
@@ -221,7 +237,7 @@ impl Explorer {
                 let target = ExploreTarget::NewFloor { stairway: p.stairway, up };
                 // Another robot going for this crossing will explore the floor beyond.
                 let at = planner.waypoint_of(node);
-                let gain = c.new_floor_gain_m / self.crowding(|w| near(w, &at, c.claim_radius_m));
+                let gain = c.new_floor_gain_m / self.crowding(&self.crossings, |w| near(w, &at, c.claim_radius_m));
                 consider(gain - c.travel_weight * (costs[node] + cross), node, target, [far[0], far[1]]);
             }
             let end = [foot, head].into_iter().flatten().min_by(|a, b| costs[*a].total_cmp(&costs[*b]));

@@ -110,6 +110,9 @@ pub struct Claim {
     pub goal_m: [f64; 3],
     /// The simulated time of the claim \[s\].
     pub time_s: f64,
+    /// Whether the robot goes there to cross a flight to the floor beyond.
+    #[serde(default)]
+    pub crossing: bool,
 }
 
 /// What a robot has heard from the others.
@@ -152,8 +155,9 @@ pub struct FleetLink {
     /// Where the robot's mapper is saved at every plan, as a node saves its
     /// state, and when its process is killed and restarted from it.
     snapshot: Option<(std::path::PathBuf, Option<f64>)>,
-    /// When the robot was restarted from its snapshot \[s of simulated time\], and in Unix time.
-    restarts: Vec<(f64, f64)>,
+    /// When the robot was restarted from its snapshot \[s of simulated time\], in Unix time,
+    /// and its stairways before and after.
+    restarts: Vec<(f64, f64, (usize, usize))>,
 }
 
 impl FleetLink {
@@ -184,8 +188,9 @@ impl FleetLink {
         self.snapshot = Some((path, restart_at_s));
     }
 
-    /// When the robot was restarted from its snapshot, in simulated and in Unix time.
-    pub fn restarts(&self) -> &[(f64, f64)] {
+    /// When the robot was restarted from its snapshot, in simulated and in
+    /// Unix time, and its stairways before and after.
+    pub fn restarts(&self) -> &[(f64, f64, (usize, usize))] {
         &self.restarts
     }
 
@@ -197,13 +202,14 @@ impl FleetLink {
         let Some((path, restart_at)) = self.snapshot.clone() else { return Ok(false) };
         if restart_at.is_some_and(|t| time_s >= t) {
             let stored = snapshot::read(&path)?;
+            let before = mapper.stairways().len();
             *mapper = StairwayMapper::restore(stairway_plugin::MapperConfig::default(), stored.mapper)
                 .map_err(|e| anyhow!("{}: {e}", path.display()))?;
             self.disconnect();
             self.session = Some(connect(&self.zenoh, &self.id, &self.heard)?);
             self.grids_sent_s = None;
             self.snapshot = Some((path, None));
-            self.restarts.push((time_s, crate::live::fleet::unix_now_s()));
+            self.restarts.push((time_s, crate::live::fleet::unix_now_s(), (before, mapper.stairways().len())));
             return Ok(true);
         }
         let stored = Stored {
@@ -294,11 +300,12 @@ impl FleetLink {
         }
     }
 
-    /// Tells the others where this robot goes now (`None`: nowhere).
-    pub fn claim(&self, goal_m: Option<[f64; 3]>, time_s: f64) {
+    /// Tells the others where this robot goes now (`None`: nowhere), and
+    /// whether to cross a flight there.
+    pub fn claim(&self, goal_m: Option<[f64; 3]>, crossing: bool, time_s: f64) {
         let key = robot_key(&self.id, "goal");
         match goal_m {
-            Some(goal_m) => match serde_json::to_vec(&Claim { goal_m, time_s }) {
+            Some(goal_m) => match serde_json::to_vec(&Claim { goal_m, time_s, crossing }) {
                 Ok(bytes) => self.put(key, bytes),
                 Err(e) => tracing::warn!("{key}: {e}"),
             },
@@ -352,18 +359,21 @@ impl FleetLink {
         }
     }
 
-    /// The goals the other robots hold now, on the floors of `grids`.
-    pub fn claims(&self, grids: &[OccupancyGrid], time_s: f64) -> Vec<Waypoint> {
+    /// The goals the other robots hold now, on the floors of `grids`, and of
+    /// those the ones where they go to cross a flight.
+    pub fn claims(&self, grids: &[OccupancyGrid], time_s: f64) -> (Vec<Waypoint>, Vec<Waypoint>) {
         let heard = self.heard.lock().unwrap_or_else(|e| e.into_inner());
-        heard
+        let held: Vec<(Waypoint, bool)> = heard
             .claims
             .values()
             .filter(|c| time_s - c.time_s < CLAIM_TTL_S)
             .filter_map(|c| {
                 let floor = grids.iter().position(|g| (g.elevation_m - c.goal_m[2]).abs() < SAME_FLOOR_M)?;
-                Some(Waypoint { floor, xy_m: [c.goal_m[0], c.goal_m[1]] })
+                Some((Waypoint { floor, xy_m: [c.goal_m[0], c.goal_m[1]] }, c.crossing))
             })
-            .collect()
+            .collect();
+        let crossings = held.iter().filter(|c| c.1).map(|c| c.0).collect();
+        (held.into_iter().map(|c| c.0).collect(), crossings)
     }
 
     /// Messages refused so far, and the last reason.
@@ -374,7 +384,7 @@ impl FleetLink {
 
     /// This robot has stopped: it claims nothing, and the others no longer wait for it.
     pub fn stop(&self, time_s: f64) {
-        self.claim(None, time_s);
+        self.claim(None, false, time_s);
         self.clock.stopped(self.index);
     }
 }
@@ -528,6 +538,11 @@ pub struct FaultEvent {
     /// When it was back, in Unix time \[s\]: the fleet merger's last word
     /// from a robot later than this was sent after the fault.
     pub back_unix_s: f64,
+    /// For a restart: the stairways the robot's mapper held when it was
+    /// killed, and those the restored one holds (its snapshot is at most a
+    /// plan old).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stairways: Option<(usize, usize)>,
 }
 
 /// What a fleet's run leaves: each robot's run, and the fleet's report.
@@ -605,14 +620,15 @@ pub fn explore_fleet(building: &super::Building, setups: &[super::ExploreSetup],
         let (run, link) = result.map_err(|e| anyhow!("robot {}: {e:#}", i + 1))?;
         if let Some(link) = link {
             let id = Some(link.id().to_owned());
-            let cuts = link.cuts().iter().map(|&(at_s, back_s, unix)| ("cut", at_s, back_s, unix));
-            let restarts = link.restarts().iter().map(|&(t, unix)| ("restart", t, t, unix));
-            faults.extend(cuts.chain(restarts).map(|(fault, at_s, back_s, back_unix_s)| FaultEvent {
+            let cuts = link.cuts().iter().map(|&(at_s, back_s, unix)| ("cut", at_s, back_s, unix, None));
+            let restarts = link.restarts().iter().map(|&(t, unix, kept)| ("restart", t, t, unix, Some(kept)));
+            faults.extend(cuts.chain(restarts).map(|(fault, at_s, back_s, back_unix_s, stairways)| FaultEvent {
                 fault,
                 robot_id: id.clone(),
                 at_s,
                 back_s,
                 back_unix_s,
+                stairways,
             }));
         }
         runs.push(run);
@@ -679,6 +695,7 @@ fn restart_router(
                     at_s: struck,
                     back_s: clock.slowest(),
                     back_unix_s: crate::live::fleet::unix_now_s(),
+                    stairways: None,
                 });
             }
             Err(_) => std::thread::sleep(std::time::Duration::from_millis(100)),

@@ -366,7 +366,8 @@ impl Driver<'_> {
             self.aim(goal.goal);
             if let Some(f) = &self.fleet {
                 let z = planner.grid(goal.goal.floor).map_or(self.pose().z, |g| g.elevation_m);
-                f.claim(Some([goal.goal.xy_m[0], goal.goal.xy_m[1], z]), self.robot.time_s());
+                let crossing = matches!(goal.target, ExploreTarget::NewFloor { .. });
+                f.claim(Some([goal.goal.xy_m[0], goal.goal.xy_m[1], z]), crossing, self.robot.time_s());
             }
             let reached = self.follow(&goal.plan, &mut planner);
             if reached {
@@ -452,7 +453,9 @@ impl Driver<'_> {
                 let theirs = f.fleet_portals(&portals, &grids);
                 portals.extend(theirs);
             }
-            explorer.set_claims(f.claims(&grids, self.robot.time_s()));
+            let (claims, crossings) = f.claims(&grids, self.robot.time_s());
+            explorer.set_claims(claims);
+            explorer.set_crossings(crossings);
         }
         let mut planner = FloorPlanner::new(grids, portals, self.setup.robot.clone(), VerdictConfig::default())?;
         let from = Waypoint { floor, xy_m: [o.x, o.y] };

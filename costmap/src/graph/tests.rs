@@ -350,7 +350,14 @@ fn a_robot_whose_floor_another_robot_explores_turns_sooner_to_a_floor_no_one_doe
     assert!(matches!(shared.target, ExploreTarget::NewFloor { up: true, .. }), "shared, the new floor: {shared:?}");
     // Another robot goes for the flight's foot: the floor beyond is its to explore, and this one
     // keeps to the frontier.
-    explorer.set_claims(vec![Waypoint { floor: 0, xy_m: [18.0, 1.0] }]);
+    let foot = vec![Waypoint { floor: 0, xy_m: [18.0, 1.0] }];
+    explorer.set_claims(foot.clone());
+    explorer.set_crossings(foot.clone());
     let beyond = explorer.next(&mut planner, from).unwrap().expect("a goal");
     assert!(matches!(beyond.target, ExploreTarget::Frontier { .. }), "the frontier: {beyond:?}");
+    // A robot that only stands at the foot (to look at the flight it may not climb) takes
+    // nothing of the floor beyond: this one climbs.
+    explorer.set_crossings(Vec::new());
+    let climb = explorer.next(&mut planner, from).unwrap().expect("a goal");
+    assert!(matches!(climb.target, ExploreTarget::NewFloor { up: true, .. }), "the new floor: {climb:?}");
 }
