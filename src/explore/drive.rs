@@ -2,7 +2,7 @@
 //! believes, and the ride up or down a stairway's true flight.
 
 use stairway_costmap::{FloorPlanner, Plan};
-use stairway_plugin::angle::wrap;
+use stairway_plugin::angle::{gap, wrap};
 use stairway_plugin::Portal;
 use stairway_sim::building::StairTruth;
 
@@ -119,7 +119,7 @@ impl Driver<'_> {
         let t = self.robot.truth();
         let entry = |f: &StairTruth| if up { f.bottom_m } else { f.top_m };
         let near = |f: &StairTruth| (entry(f)[0] - t.x).hypot(entry(f)[1] - t.y);
-        let heading_ok = |f: &StairTruth| wrap(f.yaw_rad - portal.yaw_rad()).abs() < 0.5;
+        let heading_ok = |f: &StairTruth| gap(f.yaw_rad, portal.yaw_rad()) < 0.5;
         let Some(flight) = self
             .world
             .flights()

@@ -81,15 +81,14 @@ impl SimClock {
             *t = time_s;
         }
         self.moved.notify_all();
-        while times.iter().copied().fold(f64::INFINITY, f64::min) + LEAD_S < time_s {
+        while slowest_of(&times) + LEAD_S < time_s {
             times = self.moved.wait(times).unwrap_or_else(|e| e.into_inner());
         }
     }
 
     /// The slowest running robot's time; infinite when all have stopped.
     pub fn slowest(&self) -> f64 {
-        let times = self.times.lock().unwrap_or_else(|e| e.into_inner());
-        times.iter().copied().fold(f64::INFINITY, f64::min)
+        slowest_of(&self.times.lock().unwrap_or_else(|e| e.into_inner()))
     }
 
     /// Robot `i` has stopped: the others no longer wait for it.
@@ -100,6 +99,11 @@ impl SimClock {
         }
         self.moved.notify_all();
     }
+}
+
+/// The least of the robots' times; infinite when none is running.
+fn slowest_of(times: &[f64]) -> f64 {
+    times.iter().copied().fold(f64::INFINITY, f64::min)
 }
 
 /// A goal one robot goes for, as it tells the others.
@@ -122,9 +126,8 @@ struct Heard {
     grids: BTreeMap<String, BTreeMap<usize, OccupancyGrid>>,
     claims: BTreeMap<String, Claim>,
     stairways: Vec<FleetStairway>,
-    /// Messages refused, with the last reason.
+    /// Messages refused; the first few are logged.
     refused: u64,
-    last_refusal: Option<String>,
 }
 
 impl Heard {
@@ -133,7 +136,6 @@ impl Heard {
         if self.refused <= 5 {
             tracing::warn!("{why}");
         }
-        self.last_refusal = Some(why);
     }
 }
 
@@ -206,8 +208,7 @@ impl FleetLink {
             *mapper = StairwayMapper::restore(stairway_plugin::MapperConfig::default(), stored.mapper)
                 .map_err(|e| anyhow!("{}: {e}", path.display()))?;
             self.disconnect();
-            self.session = Some(connect(&self.zenoh, &self.id, &self.heard)?);
-            self.grids_sent_s = None;
+            self.reopen()?;
             self.snapshot = Some((path, None));
             self.restarts.push((time_s, crate::live::fleet::unix_now_s(), (before, mapper.stairways().len())));
             return Ok(true);
@@ -220,6 +221,14 @@ impl FleetLink {
         };
         snapshot::write(&path, &stored)?;
         Ok(false)
+    }
+
+    /// Opens the session anew, with its subscriptions; everything goes out
+    /// again at the next plan.
+    fn reopen(&mut self) -> Result<()> {
+        self.session = Some(connect(&self.zenoh, &self.id, &self.heard)?);
+        self.grids_sent_s = None;
+        Ok(())
     }
 
     /// Closes the session, if open.
@@ -259,12 +268,9 @@ impl FleetLink {
             self.cuts.push((time_s, f64::NAN, f64::NAN));
         }
         if time_s >= to && self.session.is_none() {
-            match connect(&self.zenoh, &self.id, &self.heard) {
-                Ok(link) => {
-                    self.session = Some(link);
+            match self.reopen() {
+                Ok(()) => {
                     self.cut = None;
-                    // Everything goes out again at once.
-                    self.grids_sent_s = None;
                     if let Some(c) = self.cuts.last_mut() {
                         (c.1, c.2) = (time_s, crate::live::fleet::unix_now_s());
                     }
@@ -333,14 +339,13 @@ impl FleetLink {
     /// floors of `grids` (an end on no floor of them is an unexplored floor).
     pub fn fleet_portals(&self, own: &[Portal], grids: &[OccupancyGrid]) -> Vec<Portal> {
         let heard = self.heard.lock().unwrap_or_else(|e| e.into_inner());
-        let floor_of = |z: f64| grids.iter().position(|g| (g.elevation_m - z).abs() < SAME_FLOOR_M);
         let near = |a: [f64; 3], b: [f64; 3]| (a[0] - b[0]).hypot(a[1] - b[1]) < SAME_STAIRWAY_M;
         heard
             .stairways
             .iter()
             .filter(|s| !own.iter().any(|p| near(p.bottom_m, s.model.bottom_m) && near(p.top_m, s.model.top_m)))
             .map(|s| {
-                let mut p = s.model.portal(floor_of(s.model.bottom_m[2]), floor_of(s.model.top_m[2]));
+                let mut p = s.model.portal(floor_at(grids, s.model.bottom_m[2]), floor_at(grids, s.model.top_m[2]));
                 p.stairway += FLEET_IDS;
                 p
             })
@@ -352,10 +357,9 @@ impl FleetLink {
     /// flight whose far floor another robot explores leads to a known floor,
     /// not to a new one.
     pub fn anchor(own: &mut [Portal], grids: &[OccupancyGrid]) {
-        let floor_of = |z: f64| grids.iter().position(|g| (g.elevation_m - z).abs() < SAME_FLOOR_M);
         for p in own {
-            p.bottom_floor = p.bottom_floor.or_else(|| floor_of(p.bottom_m[2]));
-            p.top_floor = p.top_floor.or_else(|| floor_of(p.top_m[2]));
+            p.bottom_floor = p.bottom_floor.or_else(|| floor_at(grids, p.bottom_m[2]));
+            p.top_floor = p.top_floor.or_else(|| floor_at(grids, p.top_m[2]));
         }
     }
 
@@ -368,18 +372,12 @@ impl FleetLink {
             .values()
             .filter(|c| time_s - c.time_s < CLAIM_TTL_S)
             .filter_map(|c| {
-                let floor = grids.iter().position(|g| (g.elevation_m - c.goal_m[2]).abs() < SAME_FLOOR_M)?;
+                let floor = floor_at(grids, c.goal_m[2])?;
                 Some((Waypoint { floor, xy_m: [c.goal_m[0], c.goal_m[1]] }, c.crossing))
             })
             .collect();
         let crossings = held.iter().filter(|c| c.1).map(|c| c.0).collect();
         (held.into_iter().map(|c| c.0).collect(), crossings)
-    }
-
-    /// Messages refused so far, and the last reason.
-    pub fn refused(&self) -> (u64, Option<String>) {
-        let heard = self.heard.lock().unwrap_or_else(|e| e.into_inner());
-        (heard.refused, heard.last_refusal.clone())
     }
 
     /// This robot has stopped: it claims nothing, and the others no longer wait for it.
@@ -416,6 +414,11 @@ fn connect(zenoh: &ZenohArgs, id: &str, heard: &Arc<Mutex<Heard>>) -> Result<(Se
         on(robot_key(FLEET, "stairways"), take_fleet)?,
     ];
     Ok((session, subscribers))
+}
+
+/// The index of the floor of `grids` at level `z`, if one is within [`SAME_FLOOR_M`].
+fn floor_at(grids: &[OccupancyGrid], z: f64) -> Option<usize> {
+    grids.iter().position(|g| (g.elevation_m - z).abs() < SAME_FLOOR_M)
 }
 
 /// `own`'s floors each filled from `theirs` on the same level, then the

@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 use stairway_costmap::{judge, judge_descent, VerdictConfig};
-use stairway_plugin::angle::wrap;
+use stairway_plugin::angle::gap;
 use stairway_plugin::{Portal, Seen, SeenFrom, StairwayModel};
 use stairway_sim::building::StairTruth;
 
@@ -252,7 +252,7 @@ fn lies_on(p: &Portal, f: &StairTruth) -> bool {
         (q[0] - a[0] - t * dx).hypot(q[1] - a[1] - t * dy)
     };
     let within = f.width_m / 2.0 + MARGIN_M;
-    off(p.bottom_m) <= within && off(p.top_m) <= within && wrap(p.yaw_rad() - f.yaw_rad).abs() < 0.5
+    off(p.bottom_m) <= within && off(p.top_m) <= within && gap(p.yaw_rad(), f.yaw_rad) < 0.5
 }
 
 /// A fleet's report from its robots' runs: every robot; each floor as their
