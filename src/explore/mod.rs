@@ -12,8 +12,13 @@
 //! left or its time is up.
 
 mod drive;
+#[cfg(feature = "zenoh")]
+pub mod fleet;
+#[cfg(not(feature = "zenoh"))]
+#[path = "no_fleet.rs"]
 pub mod fleet;
 mod report;
+pub mod share;
 mod world;
 
 use std::time::Instant;
@@ -449,7 +454,7 @@ impl Driver<'_> {
         let grids = shared.unwrap_or(own);
         if let Some(f) = &self.fleet {
             if self.setup.policy != Policy::Flat {
-                fleet::FleetLink::anchor(&mut portals, &grids);
+                share::anchor(&mut portals, &grids);
                 let theirs = f.fleet_portals(&portals, &grids);
                 portals.extend(theirs);
             }

@@ -260,10 +260,11 @@ fn lies_on(p: &Portal, f: &StairTruth) -> bool {
 /// that reaches most of it, first visited when any robot first stood on it;
 /// every stairway any robot mapped, one entry per true flight, with every
 /// robot that used or refused it.
+#[cfg(feature = "zenoh")]
 pub(super) fn fleet_report(runs: &[super::ExploreRun], worlds: &[super::World], wall_time_s: f64) -> ExploreReport {
     let own: Vec<Vec<stairway_plugin::OccupancyGrid>> = runs.iter().map(|r| r.mapper.floor_grids()).collect();
     let theirs: Vec<&stairway_plugin::OccupancyGrid> = own.iter().skip(1).flatten().collect();
-    let merged = super::fleet::merge_floors(own.first().cloned().unwrap_or_default(), &theirs);
+    let merged = super::share::merge_floors(own.first().cloned().unwrap_or_default(), &theirs);
     let coverage: Vec<Vec<(f64, f64)>> = worlds.iter().map(|w| w.coverage(&merged)).collect();
     let names = worlds.first().map(|w| w.names().to_vec()).unwrap_or_default();
     let most = |values: &mut dyn Iterator<Item = f64>| values.fold(0.0, f64::max);
