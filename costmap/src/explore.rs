@@ -175,7 +175,7 @@ impl Explorer {
     /// crossing, for the floor beyond). A gain is divided among them, as the
     /// others will map part of it, so that a robot on a floor others already
     /// explore turns sooner to one no one does.
-    fn crowding<'a>(&self, claims: impl IntoIterator<Item = &'a Waypoint>, on: impl Fn(&Waypoint) -> bool) -> f64 {
+    fn crowding<'a>(claims: impl IntoIterator<Item = &'a Waypoint>, on: impl Fn(&Waypoint) -> bool) -> f64 {
         1.0 + claims.into_iter().filter(|w| on(w)).count() as f64
     }
 
@@ -217,7 +217,7 @@ impl Explorer {
                 continue;
             }
             let length_m = f.cells as f64 * planner.resolution_m(f.floor);
-            let gain = length_m / self.crowding(&self.claims, |w| w.floor == f.floor);
+            let gain = length_m / Self::crowding(&self.claims, |w| w.floor == f.floor);
             consider(gain - c.travel_weight * cost, node, ExploreTarget::Frontier { length_m }, f.centroid_m);
         }
         if planner.robot().may_descend {
@@ -237,7 +237,7 @@ impl Explorer {
                 let target = ExploreTarget::NewFloor { stairway: p.stairway, up };
                 // Another robot going for this crossing will explore the floor beyond.
                 let at = planner.waypoint_of(node);
-                let gain = c.new_floor_gain_m / self.crowding(&self.crossings, |w| near(w, &at, c.claim_radius_m));
+                let gain = c.new_floor_gain_m / Self::crowding(&self.crossings, |w| near(w, &at, c.claim_radius_m));
                 consider(gain - c.travel_weight * (costs[node] + cross), node, target, [far[0], far[1]]);
             }
             let end = [foot, head].into_iter().flatten().min_by(|a, b| costs[*a].total_cmp(&costs[*b]));

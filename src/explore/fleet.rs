@@ -148,15 +148,11 @@ pub struct FleetLink {
     grids_sent_s: Option<f64>,
     /// A cut to make: the session closed from the first simulated time to the second.
     cut: Option<(f64, f64)>,
-    /// Cuts made: when the session closed and when it opened again \[s of
-    /// simulated time\], and then in Unix time.
-    cuts: Vec<(f64, f64, f64)>,
     /// Where the robot's mapper is saved at every plan, as a node saves its
     /// state, and when its process is killed and restarted from it.
     snapshot: Option<(std::path::PathBuf, Option<f64>)>,
-    /// When the robot was restarted from its snapshot \[s of simulated time\], in Unix time,
-    /// and its stairways before and after.
-    restarts: Vec<(f64, f64, (usize, usize))>,
+    /// The cuts and restarts it went through (a cut not yet over is back at NaN).
+    faults: Vec<FaultEvent>,
 }
 
 impl FleetLink {
@@ -173,9 +169,8 @@ impl FleetLink {
             heard,
             grids_sent_s: None,
             cut: None,
-            cuts: Vec::new(),
             snapshot: None,
-            restarts: Vec::new(),
+            faults: Vec::new(),
         })
     }
 
@@ -187,10 +182,15 @@ impl FleetLink {
         self.snapshot = Some((path, restart_at_s));
     }
 
-    /// When the robot was restarted from its snapshot, in simulated and in
-    /// Unix time, and its stairways before and after.
-    pub fn restarts(&self) -> &[(f64, f64, (usize, usize))] {
-        &self.restarts
+    /// The cuts and restarts this robot went through.
+    pub fn faults(&self) -> &[FaultEvent] {
+        &self.faults
+    }
+
+    /// A fault that struck this robot at `at_s`, back at `back_s`.
+    fn fault(&self, fault: &'static str, at_s: f64, back_s: f64, stairways: Option<(usize, usize)>) -> FaultEvent {
+        let back_unix_s = if back_s.is_nan() { f64::NAN } else { crate::live::fleet::unix_now_s() };
+        FaultEvent { fault, robot_id: Some(self.id.clone()), at_s, back_s, back_unix_s, stairways }
     }
 
     /// At a plan: saves `mapper`; when its restart is due, replaces it by
@@ -207,7 +207,7 @@ impl FleetLink {
             self.disconnect();
             self.reopen()?;
             self.snapshot = Some((path, None));
-            self.restarts.push((time_s, crate::live::fleet::unix_now_s(), (before, mapper.stairways().len())));
+            self.faults.push(self.fault("restart", time_s, time_s, Some((before, mapper.stairways().len()))));
             return Ok(true);
         }
         let stored = Stored {
@@ -245,11 +245,6 @@ impl FleetLink {
         self.cut = Some((from_s, from_s + for_s));
     }
 
-    /// The cuts made so far: when the session closed and opened again, and then in Unix time.
-    pub fn cuts(&self) -> &[(f64, f64, f64)] {
-        &self.cuts
-    }
-
     /// This robot's id.
     pub fn id(&self) -> &str {
         &self.id
@@ -262,14 +257,14 @@ impl FleetLink {
         let Some((from, to)) = self.cut else { return };
         if time_s >= from && self.session.is_some() {
             self.disconnect();
-            self.cuts.push((time_s, f64::NAN, f64::NAN));
+            self.faults.push(self.fault("cut", time_s, f64::NAN, None));
         }
         if time_s >= to && self.session.is_none() {
             match self.reopen() {
                 Ok(()) => {
                     self.cut = None;
-                    if let Some(c) = self.cuts.last_mut() {
-                        (c.1, c.2) = (time_s, crate::live::fleet::unix_now_s());
+                    if let Some(c) = self.faults.iter_mut().rev().find(|f| f.fault == "cut") {
+                        (c.back_s, c.back_unix_s) = (time_s, crate::live::fleet::unix_now_s());
                     }
                 }
                 // Tried again at the next step.
@@ -579,17 +574,7 @@ pub fn explore_fleet(building: &super::Building, setups: &[super::ExploreSetup],
     for (i, result) in results.into_iter().enumerate() {
         let (run, link) = result.map_err(|e| anyhow!("robot {}: {e:#}", i + 1))?;
         if let Some(link) = link {
-            let id = Some(link.id().to_owned());
-            let cuts = link.cuts().iter().map(|&(at_s, back_s, unix)| ("cut", at_s, back_s, unix, None));
-            let restarts = link.restarts().iter().map(|&(t, unix, kept)| ("restart", t, t, unix, Some(kept)));
-            faults.extend(cuts.chain(restarts).map(|(fault, at_s, back_s, back_unix_s, stairways)| FaultEvent {
-                fault,
-                robot_id: id.clone(),
-                at_s,
-                back_s,
-                back_unix_s,
-                stairways,
-            }));
+            faults.extend(link.faults().iter().cloned());
         }
         runs.push(run);
     }

@@ -19,20 +19,25 @@ pub fn anchor(own: &mut [Portal], grids: &[OccupancyGrid]) {
     }
 }
 
+/// Whether floors at levels `a` and `b` are one ([`SAME_FLOOR_M`]).
+fn same_level(a: f64, b: f64) -> bool {
+    (a - b).abs() < SAME_FLOOR_M
+}
+
 /// The index of the floor of `grids` at level `z`, if one is within [`SAME_FLOOR_M`].
 pub fn floor_at(grids: &[OccupancyGrid], z: f64) -> Option<usize> {
-    grids.iter().position(|g| (g.elevation_m - z).abs() < SAME_FLOOR_M)
+    grids.iter().position(|g| same_level(g.elevation_m, z))
 }
 
 /// `own`'s floors each filled from `theirs` on the same level, then the
 /// levels only `theirs` have, each filled from the rest on it.
 pub fn merge_floors(own: Vec<OccupancyGrid>, theirs: &[&OccupancyGrid]) -> Vec<OccupancyGrid> {
-    let same = |a: &OccupancyGrid, b: &OccupancyGrid| (a.elevation_m - b.elevation_m).abs() < SAME_FLOOR_M;
+    let same = |a: &OccupancyGrid, b: &OccupancyGrid| same_level(a.elevation_m, b.elevation_m);
     let mut floors: Vec<OccupancyGrid> = own
         .into_iter()
         .map(|grid| {
             let level = grid.elevation_m;
-            theirs.iter().filter(|t| (t.elevation_m - level).abs() < SAME_FLOOR_M).fold(grid, |g, t| g.filled_from(t))
+            theirs.iter().filter(|t| same_level(t.elevation_m, level)).fold(grid, |g, t| g.filled_from(t))
         })
         .collect();
     let known = floors.len();
