@@ -80,19 +80,24 @@ fn the_two_floor_office_gives_exactly_its_two_stairways() {
     }
 }
 
-#[test]
-fn open_sides_balusters_and_a_tall_flight_say_what_was_seen() {
-    use stairway::eval::families::{self, Family};
-    let picks = [(Family::OneSideOpen, 1), (Family::Balustrade, 3), (Family::Tall, 2)];
+/// The evaluated flights `picks` of the scene families, by family and seed.
+fn family_cases(picks: &[(stairway::eval::families::Family, u64)]) -> Vec<Case> {
     let jobs = picks
         .iter()
         .map(|&(family, seed)| {
-            let (text, config) = families::flight(family, seed);
+            let (text, config) = stairway::eval::families::flight(family, seed);
             let name = format!("{}-{seed}", family.key());
             (name.clone(), building::parse(&text, Path::new(&name)).unwrap(), config)
         })
         .collect();
-    let cases = eval::evaluate_all(jobs, &ModelConfig::default()).unwrap();
+    eval::evaluate_all(jobs, &ModelConfig::default()).unwrap()
+}
+
+#[test]
+fn open_sides_balusters_and_a_tall_flight_say_what_was_seen() {
+    use stairway::eval::families::{self, Family};
+    let picks = [(Family::OneSideOpen, 1), (Family::Balustrade, 3), (Family::Tall, 2)];
+    let cases = family_cases(&picks);
     print(&cases);
     for c in &cases {
         let (e, seen, steps) = (c.estimate.unwrap(), c.seen.unwrap(), c.step_count.unwrap());
@@ -117,6 +122,25 @@ fn open_sides_balusters_and_a_tall_flight_say_what_was_seen() {
     let truth = stairway_sim::building::StairTruth::of(&tall.stairs[0], 0.0);
     assert!(truth.size_m.depth + 1.0 > 4.5, "the scene is what the test says");
     assert!(!cases[2].seen.unwrap().head, "the head out of range is not seen");
+}
+
+/// At a tread's height a frame shows the nosing or the crease at the tread's
+/// back, a step depth behind, and the step chain takes one of the two. Low
+/// risers seen from well above (`tall-7`: 10 cm risers, the camera 0.79 m
+/// up and 28 deg down), balusters (`balustrade-1`) and a tall flight's far
+/// treads (`tall-13`) show mostly creases. Taken for nosings they put the
+/// model's edges a step back: `tall-13` came out 44.8 cm deep for 30.7.
+#[test]
+fn creases_behind_the_treads_are_not_taken_for_nosings() {
+    use stairway::eval::families::Family;
+    let picks = [(Family::Tall, 7), (Family::Tall, 13), (Family::Balustrade, 1)];
+    let cases = family_cases(&picks);
+    print(&cases);
+    for c in &cases {
+        let e = c.errors().unwrap_or_else(|| panic!("{}: no model", c.name));
+        assert!(e[0] <= 0.01 && e[1] <= 0.01, "{}: h, d off by {:.3}, {:.3} m", c.name, e[0], e[1]);
+        assert!(e[3] <= 1.0, "{}: pitch off by {:.2} deg", c.name, e[3]);
+    }
 }
 
 #[test]

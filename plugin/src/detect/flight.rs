@@ -5,7 +5,7 @@
 use nalgebra::{Point3, Vector3};
 
 use super::hough::Segment;
-use super::{lines, plane, DetectorConfig};
+use super::{corner, lines, plane, DetectorConfig};
 use crate::{DepthImage, PinholeCamera};
 
 /// The line stage's buffers, kept from one frame to the next so that a
@@ -56,7 +56,7 @@ impl LineScratch {
         lines::merge_collinear(candidates, merge, order, merged);
         let tilt_limit = c.max_edge_tilt_deg.to_radians().sin();
         for s in merged.iter() {
-            let Some(e) = Edge3::measure(s, None, depth, camera, points) else { continue };
+            let Some(e) = Edge3::measure(s, None, Corner::Convex, depth, camera, points) else { continue };
             if e.direction.dot(up).abs() <= tilt_limit && e.projects_onto_its_segment(camera) {
                 edges.push(e);
             } else {
@@ -120,10 +120,46 @@ impl LineScratch {
     pub(super) fn remeasure_within(&mut self, window: (f32, f32), depth: &DepthImage, camera: &PinholeCamera) {
         let Self { kept, joined, points, .. } = self;
         for e in kept.drain(..) {
-            joined.extend(Edge3::measure(&e.image, Some(window), depth, camera, points));
+            joined.extend(Edge3::measure(&e.image, Some(window), Corner::Convex, depth, camera, points));
             points.spare.push(e.points);
         }
         std::mem::swap(kept, joined);
+    }
+
+    /// Tells each kept line a nosing or a crease ([`corner::convexity`]),
+    /// and measures a crease again at the farthest reading across it: the
+    /// nearest, right for a nosing, is for a crease the tread in front of it
+    /// or the floor before the first riser, centimetres nearer the camera.
+    /// A true crease keeps its height so measured (the tread and the riser
+    /// meet there, and random flights' creases move by under 5 mm); a line
+    /// whose farthest readings lie off its height by a quarter of the
+    /// smallest rise (`min_rise_m`) or more is an occluding nosing whose far
+    /// side misread the cue (seen from above, the tread below), and is no crease. One that
+    /// gives no edge so measured keeps its first measure.
+    pub(super) fn classify_corners(
+        &mut self,
+        window: Option<(f32, f32)>,
+        (depth, camera): (&DepthImage, &PinholeCamera),
+        up: &Vector3<f64>,
+        min_rise_m: f64,
+    ) {
+        let Self { kept, points, .. } = self;
+        for e in kept.iter_mut() {
+            e.convexity = corner::convexity(depth, &e.image);
+            if e.convexity >= corner::CREASE_BELOW {
+                continue;
+            }
+            let Some(mut crease) = Edge3::measure(&e.image, window, Corner::Concave, depth, camera, points) else {
+                continue;
+            };
+            if (crease.centroid - e.centroid).dot(up).abs() < min_rise_m / 4.0 {
+                crease.convexity = e.convexity;
+                std::mem::swap(e, &mut crease);
+            } else {
+                e.convexity = 0.0;
+            }
+            points.spare.push(crease.points);
+        }
     }
 }
 
@@ -188,6 +224,17 @@ pub(super) struct Edge3 {
     pub(super) centroid: Point3<f64>,
     pub(super) direction: Vector3<f64>,
     pub(super) ends: [Point3<f64>; 2],
+    /// [`corner::convexity`], once the line is kept.
+    pub(super) convexity: f64,
+}
+
+/// Which reading across a line is the edge's: the nearest at a nosing (at
+/// an occluding one, the far side lies a pixel or two off the line), the
+/// farthest at a crease (the bottom of its V).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Corner {
+    Convex,
+    Concave,
 }
 
 impl Edge3 {
@@ -199,13 +246,14 @@ impl Edge3 {
     pub(super) fn measure(
         s: &Segment,
         window: Option<(f32, f32)>,
+        corner: Corner,
         depth: &DepthImage,
         camera: &PinholeCamera,
         scratch: &mut PointScratch,
     ) -> Option<Self> {
         // As many as the samples the segment can give.
         let mut points = PointScratch::take(&mut scratch.spare, s.length().ceil() as usize + 1);
-        edge_points(s, window, depth, camera, (&mut scratch.samples, &mut scratch.values), &mut points);
+        edge_points(s, (window, corner), depth, camera, (&mut scratch.samples, &mut scratch.values), &mut points);
         let give_back = |spare: &mut Vec<Vec<Point3<f64>>>, points| {
             spare.push(points);
             None
@@ -239,7 +287,7 @@ impl Edge3 {
         let lo = points.iter().map(t).fold(f64::INFINITY, f64::min);
         let hi = points.iter().map(t).fold(f64::NEG_INFINITY, f64::max);
         let ends = [centroid + direction * lo, centroid + direction * hi];
-        Ok(Self { image, points, centroid, direction, ends })
+        Ok(Self { image, points, centroid, direction, ends, convexity: 0.0 })
     }
 
     /// Whether the 3D line lies along its image segment: its ends project
@@ -405,15 +453,15 @@ pub(super) fn overlap_window(kept: &[Segment]) -> (f32, f32) {
 }
 
 /// Alg. 1 line 7: 3D points along a line. At each pixel the nearest reading
-/// within two rows is taken: at an occluding nosing that is the nosing, not
-/// the riser behind it. Readings off the line's depth profile are dropped
+/// within two rows is taken (the farthest for a [`Corner::Concave`] line):
+/// at an occluding nosing that is the nosing, not the riser behind it. Readings off the line's depth profile are dropped
 /// ([`on_depth_profile`]): where the line runs into a nearer surface (a wall
 /// beside the flight), a few of them would pull the first 3D fit off the edge.
 ///
 /// The points go into `points`; `samples` and `values` are scratch.
 pub(super) fn edge_points(
     s: &Segment,
-    window: Option<(f32, f32)>,
+    (window, corner): (Option<(f32, f32)>, Corner),
     depth: &DepthImage,
     camera: &PinholeCamera,
     (samples, values): (&mut Vec<(f64, Point3<f64>)>, &mut Vec<f64>),
@@ -428,13 +476,15 @@ pub(super) fn edge_points(
             continue;
         }
         let (u, v) = (x.round() as i64, y.round() as i64);
-        let nearest = (-2..=2)
-            .filter_map(|dv| {
-                let vv = v + dv;
-                (u >= 0 && vv >= 0).then(|| depth.get(u as u32, vv as u32)).flatten().map(|z| (z, vv))
-            })
-            .min_by(|a, b| a.0.total_cmp(&b.0));
-        if let Some((z, vv)) = nearest {
+        let readings = (-2..=2).filter_map(|dv| {
+            let vv = v + dv;
+            (u >= 0 && vv >= 0).then(|| depth.get(u as u32, vv as u32)).flatten().map(|z| (z, vv))
+        });
+        let edge = match corner {
+            Corner::Convex => readings.min_by(|a, b| a.0.total_cmp(&b.0)),
+            Corner::Concave => readings.max_by(|a, b| a.0.total_cmp(&b.0)),
+        };
+        if let Some((z, vv)) = edge {
             samples.push((f64::from(t), camera.back_project(u as f64, vv as f64, f64::from(z))));
         }
     }

@@ -57,6 +57,7 @@ macro_rules! with_simd {
 }
 
 mod canny;
+pub mod corner;
 pub mod extent;
 mod flight;
 mod hough;
@@ -198,6 +199,8 @@ pub struct EdgeLine {
     pub support: usize,
     /// What each end met, in the order of `ends_in_camera`.
     pub ends_seen: [extent::EndSeen; 2],
+    /// Near 1 for a nosing, near -1 for a crease at a tread's back ([`corner::convexity`]).
+    pub convexity: f64,
 }
 
 impl EdgeLine {
@@ -205,16 +208,23 @@ impl EdgeLine {
     pub fn whole(&self) -> Option<[Point3<f64>; 2]> {
         Some([self.ends_seen[0].point()?, self.ends_seen[1].point()?])
     }
+
+    /// Whether the depth across it says it is a crease, not a nosing.
+    pub fn is_crease(&self) -> bool {
+        self.convexity < corner::CREASE_BELOW
+    }
 }
 
 /// The stair edges of one frame, in the camera's optical frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EdgeObservation {
-    /// Every edge point \[m\].
+    /// Every edge point \[m\], line by line in the order of `lines`
+    /// (each line's `support` of them: [`EdgeObservation::points_of`]).
     pub points_in_camera: Vec<Point3<f64>>,
     /// The edge lines, top of the image first.
     pub lines: Vec<EdgeLine>,
-    /// Least-squares plane through the points.
+    /// Least-squares plane through the points as first measured (before the
+    /// creases were measured again at their bottoms): it decides the detection.
     pub plane: Plane,
     /// Pitch of that plane from horizontal \[rad\].
     pub pitch_rad: f64,
@@ -227,9 +237,24 @@ pub struct EdgeObservation {
 }
 
 impl EdgeObservation {
-    /// Centroid of the edge points \[m\] (the plane passes through it).
+    /// Centroid of the edge points as first measured \[m\] (the plane passes through it).
     pub fn centroid_in_camera(&self) -> Point3<f64> {
         self.plane.centroid
+    }
+
+    /// Each line with its own points (all points, in one piece, when the
+    /// lines' support does not add up to them).
+    pub fn points_of(&self) -> impl Iterator<Item = (Option<&EdgeLine>, &[Point3<f64>])> {
+        let total: usize = self.lines.iter().map(|l| l.support).sum();
+        let by_line = total == self.points_in_camera.len();
+        let mut start = 0;
+        let lines = self.lines.iter().filter(move |_| by_line).map(move |l| {
+            let points = &self.points_in_camera[start..start + l.support];
+            start += l.support;
+            (Some(l), points)
+        });
+        let whole = (!by_line).then_some((None, &self.points_in_camera[..]));
+        lines.chain(whole)
     }
 }
 
@@ -397,12 +422,17 @@ impl StairEdgeDetector {
             self.rejection = Some(Rejection::TooFewLines { lines: self.lines.kept.len() });
             return Ok(None);
         }
-        if c.overlap_window_only {
-            self.lines.remeasure_within(flight::overlap_window(&self.stages.kept), depth, camera);
+        let window = c.overlap_window_only.then(|| flight::overlap_window(&self.stages.kept));
+        if let Some(window) = window {
+            self.lines.remeasure_within(window, depth, camera);
         }
         let mut observed = Self::observe(&self.config, &self.lines.kept, &up);
         self.rejection = observed.as_ref().err().copied();
         if let Ok(observation) = observed.as_mut() {
+            // Nosings told from creases once the frame is a detection: the plane and its
+            // pitch, which decide that, are the lines' as first measured.
+            self.lines.classify_corners(window, (depth, camera), &up, self.config.min_rise_m);
+            take_corners(observation, &self.lines.kept);
             survey(observation, (depth, camera), &up, self.config.boundary_px);
         }
         Ok(observed.ok())
@@ -447,8 +477,11 @@ impl StairEdgeDetector {
             return Err(Rejection::TooFewEdges { edges: kept.len() });
         }
         let bbox = lines::bounding_box(kept.iter().map(|e| &e.image));
-        // The observation's own two allocations (its points and its lines), each made once at its size.
-        let mut points: Vec<Point3<f64>> = Vec::with_capacity(kept.iter().map(|e| e.points.len()).sum());
+        // The observation's own two allocations (its points and its lines), each made once:
+        // the points' for as many as the lines' segments can give, as a crease measured
+        // again ([`take_corners`]) may give more than its first measure.
+        let most = kept.iter().map(|e| e.points.len().max(e.image.length().ceil() as usize + 1)).sum();
+        let mut points: Vec<Point3<f64>> = Vec::with_capacity(most);
         points.extend(kept.iter().flat_map(|e| e.points.iter().copied()));
         let plane = Plane::fit(&points).ok_or(Rejection::NoPlane)?;
         let pitch = plane.normal.dot(up).abs().clamp(0.0, 1.0).acos();
@@ -463,6 +496,7 @@ impl StairEdgeDetector {
                 ends_in_camera: e.ends,
                 support: e.points.len(),
                 ends_seen: [extent::EndSeen::Cut; 2],
+                convexity: 0.0,
             })
             .collect();
         Ok(EdgeObservation {
@@ -474,6 +508,19 @@ impl StairEdgeDetector {
             head_in_camera: None,
             foot_in_camera: None,
         })
+    }
+}
+
+/// The kept lines' corners into `observation`: each line's convexity, and
+/// the points and ends of the creases measured again at their bottoms
+/// (`LineScratch::classify_corners`). Within the points' capacity.
+fn take_corners(observation: &mut EdgeObservation, kept: &[Edge3]) {
+    observation.points_in_camera.clear();
+    observation.points_in_camera.extend(kept.iter().flat_map(|e| e.points.iter().copied()));
+    for (line, e) in observation.lines.iter_mut().zip(kept) {
+        line.convexity = e.convexity;
+        line.ends_in_camera = e.ends;
+        line.support = e.points.len();
     }
 }
 

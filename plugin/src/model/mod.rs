@@ -718,7 +718,7 @@ mod tests {
     }
 
     /// An observation of bare points: their plane, no lines, nothing surveyed.
-    fn of_points(points: Vec<Point3<f64>>) -> EdgeObservation {
+    pub(super) fn of_points(points: Vec<Point3<f64>>) -> EdgeObservation {
         let plane = crate::detect::Plane::fit(&points).unwrap();
         EdgeObservation {
             points_in_camera: points,

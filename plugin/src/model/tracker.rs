@@ -91,15 +91,17 @@ impl StairwayTracker {
             }
         };
         let s = &mut self.stairways[index];
-        let mut points: Vec<Point3<f64>> = observation.points_in_camera.iter().map(|p| map_from_camera * p).collect();
+        // Seen from above when the edges lie below the robot's floor: it stands at the head.
+        let from_above = centroid.z < floor_z_m;
+        let model_rise = s.model.as_ref().map(|m| m.step_height_m);
+        let lift_above = floor_z_m + self.config.min_edge_height_m;
+        let mut points = points_in_map(observation, map_from_camera, (from_above, lift_above), model_rise);
         if self.config.register_observations {
             if let Some(model) = s.model.as_ref() {
                 register_to_lattice(model, model.bottom_m[2], &mut points, self.config.nosing_window_m);
             }
         }
         s.grid.insert(points);
-        // Seen from above when the edges lie below the robot's floor: it stands at the head.
-        let from_above = centroid.z < floor_z_m;
         // The step edges stand a riser or more above the floor at the foot, and
         // at most at the floor at the head (its edge is the top nosing).
         let band = if from_above {
@@ -242,5 +244,133 @@ impl StairwayTracker {
             keep.history.clear();
             self.refit(i);
         }
+    }
+}
+
+/// An observation's edge points in the map. Seen from below, a crease's
+/// points move up by one rise onto the nosing that stands over it (the
+/// crease at a tread's back lies under the next nosing, behind it by the
+/// overhang), so that the aggregate holds one lattice: mixed with the
+/// creases as they are, it holds a second one a rise lower, which the
+/// model's front picking and the registration read as edges a step back.
+/// Only a frame whose edges rise evenly ([`even_rise`]), by the
+/// stairway's model's rise (`model_rise`) where it has one, places its
+/// creases: among stray lines (a foot on a step, a shadow's edge) a
+/// concave line is not known to be a tread's back. A crease lower than
+/// `lift_above` (the first riser's foot, on the floor) stays where it is:
+/// the model leaves out what lies on the floor, and the foot's line often
+/// runs along the floor before it, where a lift would put a nosing. Seen
+/// from above, every point stays where it is: the concave edge there is
+/// the first riser's foot, the floor below, which the count down uses.
+fn points_in_map(
+    observation: &EdgeObservation,
+    map_from_camera: &Isometry3<f64>,
+    (from_above, lift_above): (bool, f64),
+    model_rise: Option<f64>,
+) -> Vec<Point3<f64>> {
+    let up = map_from_camera.inverse_transform_vector(&Vector3::z());
+    let creases = !from_above && observation.lines.iter().any(|l| l.is_crease());
+    let model_rise = model_rise.filter(|r| r.is_finite() && *r > 0.0);
+    let rise = creases.then(|| even_rise(observation, &up, model_rise));
+    let mut points = Vec::with_capacity(observation.points_in_camera.len());
+    for (line, on_line) in observation.points_of() {
+        let lift = match (line, rise.flatten()) {
+            (Some(l), Some(rise)) if l.is_crease() && (map_from_camera * l.ends_in_camera[0]).z >= lift_above => {
+                up * rise
+            }
+            _ => Vector3::zeros(),
+        };
+        points.extend(on_line.iter().map(|p| map_from_camera * (p + lift)));
+    }
+    points
+}
+
+/// The rise between a frame's edges (midpoints, along `up`) where they rise
+/// evenly. Against the model's rise `known`, each rise between adjacent
+/// edges counts where it lies within a quarter of one to three of it (an
+/// edge or two missed); with none known, where it lies within a quarter of
+/// the median rise, and at least three must. Two thirds of the rises must
+/// count, and one must be a single rise. A frame with stray lines (a foot on a step, a shadow's edge)
+/// among few edges has none.
+fn even_rise(observation: &EdgeObservation, up: &Vector3<f64>, known: Option<f64>) -> Option<f64> {
+    let mut heights: Vec<f64> = observation
+        .lines
+        .iter()
+        .map(|l| nalgebra::center(&l.ends_in_camera[0], &l.ends_in_camera[1]).coords.dot(up))
+        .collect();
+    heights.sort_unstable_by(f64::total_cmp);
+    let mut rises: Vec<f64> = heights.windows(2).map(|w| w[1] - w[0]).collect();
+    rises.sort_unstable_by(f64::total_cmp);
+    let (rise, multiples, fewest) = match known {
+        Some(rise) => (rise, 3.0, 2),
+        None => (*rises.get(rises.len() / 2)?, 1.0, 3),
+    };
+    let near = |r: f64, k: f64| (r - k * rise).abs() <= rise / 4.0;
+    let even = rises.iter().filter(|&&r| near(r, (r / rise).round().clamp(1.0, multiples))).count();
+    let once = rises.iter().any(|&r| near(r, 1.0));
+    (rise > 0.0 && once && even >= fewest && 3 * even >= 2 * rises.len()).then_some(rise)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detect::{extent::EndSeen, EdgeLine, Segment};
+
+    /// Two nosings and, above them, the creases at the backs of the third
+    /// and fourth treads, of a flight rising along x (rise `h`, run `d`)
+    /// from a first nosing at the origin, seen with the map's axes; each
+    /// line 100 points across 1 m.
+    fn nosings_then_creases(h: f64, d: f64) -> EdgeObservation {
+        // (ahead, up, convexity): nosing k at ((k - 1) d, k h); crease k at ((k - 1) d, (k - 1) h).
+        let edges = [(0.0, h, 0.9), (d, 2.0 * h, 0.8), (3.0 * d, 3.0 * h, -0.7), (4.0 * d, 4.0 * h, -0.9)];
+        let mut points = Vec::new();
+        let mut lines = Vec::new();
+        for (x, z, convexity) in edges {
+            let along = |t: f64| Point3::new(x, t - 0.5, z);
+            points.extend((0..100).map(|i| along(f64::from(i) / 99.0)));
+            lines.push(EdgeLine {
+                image: Segment::default(),
+                ends_in_camera: [along(0.0), along(1.0)],
+                support: 100,
+                ends_seen: [EndSeen::Cut; 2],
+                convexity,
+            });
+        }
+        EdgeObservation { lines, ..super::super::tests::of_points(points) }
+    }
+
+    #[test]
+    fn a_crease_seen_from_below_moves_onto_the_nosing_over_it() {
+        let (h, d) = (0.17, 0.28);
+        let observation = nosings_then_creases(h, d);
+        let pose = Isometry3::identity();
+        // On the nosings' lattice: height (1 + ahead / d) rises.
+        let off_lattice = |p: &Point3<f64>| (p.z - h * (1.0 + p.x / d)).abs();
+        let lifted = points_in_map(&observation, &pose, (false, 0.05), None);
+        assert_eq!(lifted.len(), 400);
+        assert!(lifted.iter().all(|p| off_lattice(p) < 1e-9), "every point on the nosings' lattice");
+        // Taken as they are, the creases lie a rise below it; from above nothing moves.
+        let raw = points_in_map(&observation, &pose, (true, 0.05), None);
+        assert_eq!(raw, observation.points_in_camera);
+        assert!(raw[200..].iter().all(|p| (off_lattice(p) - h).abs() < 1e-9));
+        // A line read as neither stays: a nosing.
+        let mut unsure = observation.clone();
+        unsure.lines[2].convexity = -0.1;
+        let kept = points_in_map(&unsure, &pose, (false, 0.05), None);
+        assert!((off_lattice(&kept[200]) - h).abs() < 1e-9 && off_lattice(&kept[300]) < 1e-9);
+        // A crease under the floor's band stays (here the band is put over the lower one).
+        let floor = points_in_map(&observation, &pose, (false, 3.5 * h), None);
+        assert!((off_lattice(&floor[250]) - h).abs() < 1e-9 && off_lattice(&floor[350]) < 1e-9);
+        // The model's rise comes first; a frame with uneven rises moves nothing.
+        let by_model = points_in_map(&observation, &pose, (false, 0.05), Some(0.16));
+        assert!((by_model[300].z - (observation.points_in_camera[300].z + 0.16)).abs() < 1e-9);
+        let mut uneven = observation.clone();
+        for p in &mut uneven.points_in_camera[100..200] {
+            p.z -= 0.12;
+        }
+        uneven.lines[1].ends_in_camera.iter_mut().for_each(|p| p.z -= 0.12);
+        assert_eq!(even_rise(&uneven, &Vector3::z(), None), None);
+        assert_eq!(even_rise(&observation, &Vector3::z(), Some(h / 2.0)), None, "a rise the model does not have");
+        assert_eq!(points_in_map(&uneven, &pose, (false, 0.05), Some(0.17)), uneven.points_in_camera);
     }
 }
