@@ -5,7 +5,7 @@ use std::path::Path;
 
 use stairway_plugin::{DetectorConfig, StairEdgeDetector};
 use stairway_sim::building;
-use stairway_sim::visibility::EdgeVisibility;
+use stairway_sim::visibility::{EdgeVisibility, StairInView};
 use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 /// Per sequence: frames that qualify, of those detected, frames with any detection.
@@ -37,7 +37,7 @@ fn run(map: &str, stride: usize, max_frames: usize) -> Rates {
         let up = frame.map_from_camera.rotation.inverse() * nalgebra::Vector3::z();
         let found = detector.detect(&frame.depth, &camera, Some(up)).unwrap().is_some();
         let view = visibility.in_view(sim.truth(), &camera, &frame.map_from_camera, scratch.ideal(), &frame.depth);
-        let qualifies = view.iter().any(|s| s.edges >= 3 && s.off_axis_deg <= 60.0);
+        let qualifies = view.iter().any(StairInView::qualifies);
         rates.frames += 1;
         rates.any += usize::from(found);
         if qualifies {
@@ -174,4 +174,40 @@ fn a_warm_detector_allocates_only_the_observations_it_returns() {
     assert!(without.iter().all(|&n| n == 0), "allocations in frames without a detection: {without:?}");
     // The observation's points and its lines, nothing else.
     assert!(with.iter().all(|&n| n == 2), "allocations per detection: {with:?}");
+}
+
+/// Seen from its head, a flight's axis is the way down: frames looking down
+/// it qualify as frames looking up it from the foot do.
+#[test]
+fn frames_looking_down_from_the_head_qualify_against_the_way_down() {
+    let jobs = stairway::eval::families::descending_jobs(
+        stairway::eval::families::DescendingSet::Walled,
+        Path::new("maps/paper-trials"),
+    )
+    .unwrap();
+    let (name, b, config) = &jobs[0];
+    let sim = Simulation::new(b, SimConfig { max_frames: Some(900), ..config.clone() }).unwrap();
+    let camera = sim.config().camera;
+    let truth = &sim.truth()[0];
+    let ascent = nalgebra::Vector3::new(truth.yaw_rad.cos(), truth.yaw_rad.sin(), 0.0);
+    let mut scratch = SimScratch::default();
+    let (mut from_head, mut qualifying) = (0, 0);
+    for k in (0..sim.len()).step_by(3) {
+        let frame = sim.frame(k, &mut scratch).unwrap();
+        let past_head = (frame.map_from_camera.translation.vector - nalgebra::Vector3::from(truth.top_m)).dot(&ascent);
+        let view = EdgeVisibility::default().in_view(
+            sim.truth(),
+            &camera,
+            &frame.map_from_camera,
+            scratch.ideal(),
+            &frame.depth,
+        );
+        if past_head > 0.0 && view[0].edges >= 3 {
+            from_head += 1;
+            qualifying += usize::from(view[0].qualifies());
+        }
+    }
+    println!("{name}: {qualifying} of {from_head} frames from the head that see three edges qualify");
+    assert!(from_head >= 20, "{name}: only {from_head} frames from the head see three edges");
+    assert!(2 * qualifying >= from_head, "{name}: {qualifying} of {from_head} qualify");
 }

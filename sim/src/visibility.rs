@@ -49,9 +49,26 @@ pub struct StairInView {
     pub edges: usize,
     /// Range (camera z) of the nearest and the farthest seen edge's midpoint \[m\]; 0 when none is seen.
     pub range_m: [f64; 2],
-    /// Angle between the camera's viewing direction and the direction of
-    /// ascent, both in the ground plane \[deg\]; 0 = looking straight up the flight.
+    /// Angle between the camera's viewing direction and the flight's
+    /// direction of travel from where the camera is, both in the ground
+    /// plane \[deg\]: ascent before the head, descent past it; 0 =
+    /// looking straight up (or down) the flight.
     pub off_axis_deg: f64,
+}
+
+/// Fewest seen step edges for a frame to qualify: the detector's own
+/// `min_lines`, and the paper's "three or more step edges".
+pub const QUALIFYING_EDGES: usize = 3;
+/// Farthest off the flight's axis a qualifying frame looks \[deg\]: the paper's 60.
+pub const QUALIFYING_OFF_AXIS_DEG: f64 = 60.0;
+
+impl StairInView {
+    /// Whether a frame showing this should give a detection: it sees
+    /// [`QUALIFYING_EDGES`] step edges in range, at most
+    /// [`QUALIFYING_OFF_AXIS_DEG`] off the flight's axis.
+    pub fn qualifies(&self) -> bool {
+        self.edges >= QUALIFYING_EDGES && self.off_axis_deg <= QUALIFYING_OFF_AXIS_DEG
+    }
 }
 
 impl EdgeVisibility {
@@ -83,7 +100,12 @@ impl EdgeVisibility {
                 if edges == 0 {
                     range_m = [0.0; 2];
                 }
-                let off = (view_yaw - t.yaw_rad).to_degrees().rem_euclid(360.0);
+                // At the head: past the top nosing along the direction of ascent.
+                let (c, along) =
+                    (map_from_camera.translation.vector, Vector3::new(t.yaw_rad.cos(), t.yaw_rad.sin(), 0.0));
+                let above = (c - Vector3::from(t.top_m)).dot(&along) > 0.0;
+                let travel = if above { t.yaw_rad + std::f64::consts::PI } else { t.yaw_rad };
+                let off = (view_yaw - travel).to_degrees().rem_euclid(360.0);
                 StairInView { stair, edges, range_m, off_axis_deg: off.min(360.0 - off) }
             })
             .collect()

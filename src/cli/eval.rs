@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use image::{Rgb, RgbImage};
 use serde_json::json;
 use stairway::eval::families::{DescendingSet, Family};
-use stairway::eval::{self, Case};
+use stairway::eval::{self, Case, EvalFrame};
 use stairway::input::tum::TumRecording;
 use stairway::output::sim_recording::TruthFile;
 use stairway_plugin::{DetectorConfig, ModelConfig};
@@ -113,7 +113,7 @@ fn recording(dir: &Path, models: &ModelConfig) -> Result<Vec<Case>> {
         .frames
         .iter()
         .filter_map(|f| Some((f, rec.pose_at(f.stamp_s, odometry)?)))
-        .map(|(f, pose)| Ok((rec.load_depth(f)?, pose)));
+        .map(|(f, pose)| Ok(EvalFrame::recorded(rec.load_depth(f)?, pose)));
     let result =
         eval::run_frames(frames, &rec.intrinsics.camera, floor_z, &DetectorConfig::default(), models, usize::MAX)?;
     Ok(truth.stairways.iter().map(|t| eval::evaluate(&t.name, &result, t)).collect())
@@ -144,7 +144,7 @@ fn bag_recording(input: &Path, models: &ModelConfig) -> Result<Vec<Case>> {
     let floor_z = floor_under(&truth, frames.peek().and_then(|f| f.pose).map(|p| p.translation.z));
     let frames = frames
         .filter(|f| f.camera == camera)
-        .map(|f| Ok((f.depth, f.pose.unwrap_or_else(nalgebra::Isometry3::identity))));
+        .map(|f| Ok(EvalFrame::recorded(f.depth, f.pose.unwrap_or_else(nalgebra::Isometry3::identity))));
     let result = eval::run_frames(frames, &camera, floor_z, &DetectorConfig::default(), models, usize::MAX)?;
     if let Some(e) = bag.error.take() {
         return Err(e.into());
@@ -184,6 +184,12 @@ fn print_table(set: &str, cases: &[Case]) {
     let missing = cases.iter().filter(|c| c.estimate.is_none()).count();
     if missing > 0 {
         println!("{missing} of {} stairways gave no model", cases.len());
+    }
+    let qualifying = cases.iter().map(|c| c.qualifying.frames).sum::<usize>();
+    if qualifying > 0 {
+        let detected = cases.iter().map(|c| c.qualifying.detected).sum::<usize>();
+        let rate = 100.0 * detected as f64 / qualifying as f64;
+        println!("detections on qualifying frames (three edges in view): {detected} of {qualifying} ({rate:.1} %)");
     }
     println!();
 }

@@ -14,6 +14,7 @@ use stairway_plugin::{
 };
 
 use stairway_sim::building::{self, Building, StairTruth};
+use stairway_sim::visibility::{EdgeVisibility, StairInView};
 use stairway_sim::{SimConfig, SimScratch, Simulation};
 
 /// What a run of the pipeline over a simulation gave.
@@ -23,6 +24,8 @@ pub struct SequenceResult {
     pub frames: usize,
     /// Frames with a detection.
     pub detections: usize,
+    /// Frames that qualify, and of those the frames with a detection.
+    pub qualifying: Qualifying,
     /// The reported models.
     pub models: Vec<StairwayModel>,
     /// Per refit of the stairway with the most observations: observations and `[h, d, W, P]`.
@@ -40,12 +43,45 @@ pub fn run_sequence(
     odometry: bool,
 ) -> anyhow::Result<SequenceResult> {
     let mut scratch = SimScratch::default();
+    let camera = sim.config().camera;
+    let visibility = EdgeVisibility::default();
     let frames = (0..sim.len()).step_by(FRAME_STRIDE).map_while(|k| {
         let frame = sim.frame(k, &mut scratch)?;
+        let view = visibility.in_view(sim.truth(), &camera, &frame.map_from_camera, scratch.ideal(), &frame.depth);
         let pose = if odometry { frame.odom_from_camera } else { frame.map_from_camera };
-        Some(Ok((frame.depth, pose)))
+        let qualifies = view.iter().any(StairInView::qualifies);
+        Some(Ok(EvalFrame { depth: frame.depth, map_from_camera: pose, qualifies }))
     });
-    run_frames(frames, &sim.config().camera, sim.floor_z(), detector, model, max_observations)
+    run_frames(frames, &camera, sim.floor_z(), detector, model, max_observations)
+}
+
+/// Frames whose truth says they show a flight well enough to be detected
+/// ([`EvalFrame::qualifies`]), and of those the frames with a detection.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Qualifying {
+    /// Frames that qualify.
+    pub frames: usize,
+    /// Of those, the frames with a detection.
+    pub detected: usize,
+}
+
+/// One frame for [`run_frames`].
+#[derive(Clone, Debug)]
+pub struct EvalFrame {
+    /// The depth image.
+    pub depth: DepthImage,
+    /// The camera pose the pipeline gets.
+    pub map_from_camera: Isometry3<f64>,
+    /// Whether the scene's truth says the frame shows a flight well enough
+    /// to be detected ([`StairInView::qualifies`]); false where no truth says so.
+    pub qualifies: bool,
+}
+
+impl EvalFrame {
+    /// A recorded frame, with no truth of what it shows.
+    pub fn recorded(depth: DepthImage, map_from_camera: Isometry3<f64>) -> Self {
+        Self { depth, map_from_camera, qualifies: false }
+    }
 }
 
 /// Runs detection, tracking and modeling over depth frames with their
@@ -55,7 +91,7 @@ pub fn run_sequence(
 /// robot passing by at a lower frame rate would), so that a sweep's first
 /// seconds do not stand for the whole.
 pub fn run_frames(
-    frames: impl Iterator<Item = anyhow::Result<(DepthImage, Isometry3<f64>)>>,
+    frames: impl Iterator<Item = anyhow::Result<EvalFrame>>,
     camera: &PinholeCamera,
     floor_z: f64,
     detector: &DetectorConfig,
@@ -65,12 +101,18 @@ pub fn run_frames(
     let mut det = StairEdgeDetector::new(detector.clone())?;
     let mut tracker = StairwayTracker::new(model.clone())?;
     let mut count = 0;
+    let mut qualifying = Qualifying::default();
     let mut observed = Vec::new();
     for frame in frames {
-        let (depth, pose) = frame?;
+        let EvalFrame { depth, map_from_camera: pose, qualifies } = frame?;
         count += 1;
         let up = pose.rotation.inverse() * nalgebra::Vector3::z();
-        if let Some(observation) = det.detect(&depth, camera, Some(up))? {
+        let observation = det.detect(&depth, camera, Some(up))?;
+        if qualifies {
+            qualifying.frames += 1;
+            qualifying.detected += usize::from(observation.is_some());
+        }
+        if let Some(observation) = observation {
             observed.push((observation, pose));
         }
     }
@@ -89,7 +131,7 @@ pub fn run_frames(
     }
     tracker.refit_all();
     let models = tracker.stairways().into_iter().cloned().collect();
-    Ok(SequenceResult { frames: count, detections, models, convergence })
+    Ok(SequenceResult { frames: count, detections, qualifying, models, convergence })
 }
 
 /// One evaluated stairway: estimate against truth.
@@ -115,6 +157,8 @@ pub struct Case {
     pub frames: usize,
     /// Frames with a detection.
     pub detections: usize,
+    /// Frames that qualify, and of those the frames with a detection.
+    pub qualifying: Qualifying,
     /// Convergence of the main model: observations and `[h, d, W, P]`.
     #[serde(skip)]
     pub convergence: Vec<(usize, [f64; 4])>,
@@ -150,6 +194,7 @@ pub fn evaluate(name: &str, result: &SequenceResult, truth: &StairTruth) -> Case
         seen: model.map(|m| m.seen),
         frames: result.frames,
         detections: result.detections,
+        qualifying: result.qualifying,
         convergence: result.convergence.clone(),
     }
 }
@@ -164,6 +209,8 @@ pub fn set_summary(cases: &[Case]) -> Option<serde_json::Value> {
     let width = summary(&both_sides).map(|(m, _)| m[2]);
     let headed: Vec<&Case> = cases.iter().filter(|c| c.seen.is_some_and(|s| s.head)).collect();
     let exact = headed.iter().filter(|c| c.step_count == Some(c.truth_step_count)).count();
+    let qualifying = cases.iter().map(|c| c.qualifying.frames).sum::<usize>();
+    let detected = cases.iter().map(|c| c.qualifying.detected).sum::<usize>();
     Some(serde_json::json!({
         "step_height_m": mean[0],
         "step_depth_m": mean[1],
@@ -173,6 +220,8 @@ pub fn set_summary(cases: &[Case]) -> Option<serde_json::Value> {
         "width_cases": both_sides.len(),
         "step_count_exact": (!headed.is_empty()).then(|| exact as f64 / headed.len() as f64),
         "head_seen_cases": headed.len(),
+        "qualifying_frames": qualifying,
+        "qualifying_detected": (qualifying > 0).then(|| detected as f64 / qualifying as f64),
         "cases": cases.len(),
         "modeled": cases.iter().filter(|c| c.estimate.is_some()).count(),
     }))
