@@ -145,8 +145,9 @@ fn sample(depth: &DepthImage, camera: &PinholeCamera, p: &Point3<f64>, across: (
 }
 
 /// Walks from `end` along `outward` (a unit vector along the edge, away
-/// from its other end). An observed end lies where the nosing's depth was
-/// last read, but at most `reach_m` past `end`: the fit's end falls short
+/// from its other end). An observed end lies half a walk step past where
+/// the nosing's depth was last read (it stops somewhere in the next step),
+/// but at most `reach_m` past `end`: the fit's end falls short
 /// of the nosing's by the pixels the boundary removal took, while what
 /// lies flush beyond it (a stringer, a rail's foot) reads as more nosing.
 /// A nosing that runs on more than 2 cm past that reach is cut.
@@ -164,7 +165,9 @@ pub fn classify_end(
         if farthest > reach_m + RUNS_ON_M {
             return EndSeen::Cut;
         }
-        EndSeen::Observed(end + outward * (last - end).dot(&outward).clamp(0.0, reach_m))
+        // The nosing stops somewhere in the step after the last one that read it: half a step on.
+        let past = (last - end).dot(&outward) + WALK_STEP_M / 2.0;
+        EndSeen::Observed(end + outward * past.clamp(0.0, reach_m))
     };
     // The edge's direction in the image at the end, and across it.
     let ahead = end + outward * WALK_STEP_M;

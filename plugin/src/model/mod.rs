@@ -417,8 +417,11 @@ pub struct Stairway {
 /// What the observations of one stairway saw of it (see [`Seen`]).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 struct Extent {
-    /// The longest edge seen whole of each observation that saw one.
+    /// Every edge seen whole, both ends observed.
     whole: EdgeLengths,
+    /// Observations that saw an edge whole.
+    #[serde(default)]
+    whole_frames: u32,
     /// Observations that saw the left and the right end (seen from the foot) of an edge.
     sides: [u32; 2],
     /// Observations that saw the floor before the first riser.
@@ -433,6 +436,7 @@ struct Extent {
 impl Extent {
     fn absorb(&mut self, other: &Extent) {
         self.whole.absorb(&other.whole);
+        self.whole_frames += other.whole_frames;
         self.sides = [self.sides[0] + other.sides[0], self.sides[1] + other.sides[1]];
         self.foot += other.foot;
         for (bins, theirs) in [(&mut self.head_cm, &other.head_cm), (&mut self.foot_cm, &other.foot_cm)] {
@@ -466,7 +470,7 @@ impl Extent {
         let left = Vector3::z().cross(&ascent);
         let centre = map_from_camera * observation.centroid_in_camera();
         let mut sides = [false; 2];
-        let mut longest_whole = 0.0f64;
+        let mut saw_whole = false;
         // Seen from above, each nosing is an occluding edge along its whole
         // length, and the walks along it read the tread below for empty space
         // beside the flight: its ends say nothing yet, and its width stays a lower bound.
@@ -482,15 +486,17 @@ impl Extent {
             }
             if let Some([p, q]) = line.whole() {
                 let (p, q) = (map_from_camera * p, map_from_camera * q);
-                longest_whole = longest_whole.max((p.x - q.x).hypot(p.y - q.y));
+                // Every edge seen whole, not the frame's longest: its ends scatter both ways
+                // (a few centimetres at a wall's shadow or a baluster's foot), and the longest
+                // of several is the far tail of that scatter.
+                self.whole.add((p.x - q.x).hypot(p.y - q.y));
+                saw_whole = true;
             }
         }
         for (count, seen) in self.sides.iter_mut().zip(sides) {
             *count += u32::from(seen);
         }
-        if longest_whole > 0.0 {
-            self.whole.add(longest_whole);
-        }
+        self.whole_frames += u32::from(saw_whole);
         let bin = |bins: &mut std::collections::BTreeMap<i32, u32>, z: f64| {
             if z.is_finite() && z.abs() < 1e4 {
                 *bins.entry((z * 100.0).round() as i32).or_default() += 1;

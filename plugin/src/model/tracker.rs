@@ -172,7 +172,7 @@ impl StairwayTracker {
         let Some(mut model) = fitted else { return };
         model.seen = s.extent.seen(&model);
         model.seen_from = s.seen_from();
-        let whole = (model.seen.sides == 2 && s.extent.whole.len() >= MIN_WIDTH_OBSERVATIONS)
+        let whole = (model.seen.sides == 2 && u64::from(s.extent.whole_frames) >= MIN_WIDTH_OBSERVATIONS)
             .then(|| s.extent.whole.mode_width())
             .flatten()
             .map(|w| (w, WidthSource::WholeEdges));
