@@ -84,6 +84,13 @@ pub struct ModelConfig {
     pub converge_width_m: f64,
     /// Convergence: largest change of pitch \[deg\]. Default `0.5`.
     pub converge_pitch_deg: f64,
+    /// A model whose risers are higher than this is no stairway and is not
+    /// reported \[m\]. Default `0.30`: the steepest stairs people climb
+    /// (ship's ladders, alternating-tread stairs) rise 0.25-0.30 m a step,
+    /// while a lecture hall's riser bank or a loading platform rises 0.40 m
+    /// or more. A frame that misses an edge sees two rises as one, which is
+    /// why the detector's `max_rise_m` is higher; the model's lattice has them all.
+    pub max_riser_m: f64,
 }
 
 impl Default for ModelConfig {
@@ -108,6 +115,7 @@ impl Default for ModelConfig {
             converge_step_m: 0.003,
             converge_width_m: 0.02,
             converge_pitch_deg: 0.5,
+            max_riser_m: 0.30,
         }
     }
 }
@@ -137,6 +145,7 @@ impl ModelConfig {
             ("cluster_cell_m", self.cluster_cell_m),
             ("nosing_window_m", self.nosing_window_m),
             ("outlier_std_ratio", self.outlier_std_ratio),
+            ("max_riser_m", self.max_riser_m),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {

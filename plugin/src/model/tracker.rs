@@ -152,12 +152,15 @@ impl StairwayTracker {
         &self.stairways
     }
 
-    /// The models of the stairways with enough observations.
+    /// The models of the stairways with enough observations, and risers no
+    /// higher than stairs have (`ModelConfig::max_riser_m`: tiers and
+    /// platforms are tracked, not reported).
     pub fn stairways(&self) -> Vec<&StairwayModel> {
         self.stairways
             .iter()
             .filter(|s| s.observations >= self.config.min_observations)
             .filter_map(|s| s.model.as_ref())
+            .filter(|m| m.step_height_m <= self.config.max_riser_m)
             .collect()
     }
 
