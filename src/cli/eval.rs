@@ -185,11 +185,13 @@ fn print_table(set: &str, cases: &[Case]) {
     if missing > 0 {
         println!("{missing} of {} stairways gave no model", cases.len());
     }
-    let qualifying = cases.iter().map(|c| c.qualifying.frames).sum::<usize>();
-    if qualifying > 0 {
-        let detected = cases.iter().map(|c| c.qualifying.detected).sum::<usize>();
-        let rate = 100.0 * detected as f64 / qualifying as f64;
-        println!("detections on qualifying frames (three edges in view): {detected} of {qualifying} ({rate:.1} %)");
+    let qualifying = eval::Qualifying::of(cases);
+    if let Some(rate) = qualifying.rate() {
+        let (detected, frames) = (qualifying.detected, qualifying.frames);
+        println!(
+            "detections on qualifying frames (three edges in view): {detected} of {frames} ({:.1} %)",
+            100.0 * rate
+        );
     }
     println!();
 }

@@ -65,6 +65,19 @@ pub struct Qualifying {
     pub detected: usize,
 }
 
+impl Qualifying {
+    /// The counts of `cases` together.
+    pub fn of(cases: &[Case]) -> Self {
+        let frames = cases.iter().map(|c| c.qualifying.frames).sum();
+        Self { frames, detected: cases.iter().map(|c| c.qualifying.detected).sum() }
+    }
+
+    /// The share of qualifying frames with a detection, if any qualify.
+    pub fn rate(&self) -> Option<f64> {
+        (self.frames > 0).then(|| self.detected as f64 / self.frames as f64)
+    }
+}
+
 /// One frame for [`run_frames`].
 #[derive(Clone, Debug)]
 pub struct EvalFrame {
@@ -209,8 +222,7 @@ pub fn set_summary(cases: &[Case]) -> Option<serde_json::Value> {
     let width = summary(&both_sides).map(|(m, _)| m[2]);
     let headed: Vec<&Case> = cases.iter().filter(|c| c.seen.is_some_and(|s| s.head)).collect();
     let exact = headed.iter().filter(|c| c.step_count == Some(c.truth_step_count)).count();
-    let qualifying = cases.iter().map(|c| c.qualifying.frames).sum::<usize>();
-    let detected = cases.iter().map(|c| c.qualifying.detected).sum::<usize>();
+    let qualifying = Qualifying::of(cases);
     Some(serde_json::json!({
         "step_height_m": mean[0],
         "step_depth_m": mean[1],
@@ -220,8 +232,8 @@ pub fn set_summary(cases: &[Case]) -> Option<serde_json::Value> {
         "width_cases": both_sides.len(),
         "step_count_exact": (!headed.is_empty()).then(|| exact as f64 / headed.len() as f64),
         "head_seen_cases": headed.len(),
-        "qualifying_frames": qualifying,
-        "qualifying_detected": (qualifying > 0).then(|| detected as f64 / qualifying as f64),
+        "qualifying_frames": qualifying.frames,
+        "qualifying_detected": qualifying.rate(),
         "cases": cases.len(),
         "modeled": cases.iter().filter(|c| c.estimate.is_some()).count(),
     }))

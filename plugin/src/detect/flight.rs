@@ -135,15 +135,17 @@ impl LineScratch {
     /// whose farthest readings lie off its height by a quarter of the
     /// smallest rise (`min_rise_m`) or more is an occluding nosing whose far
     /// side misread the cue (seen from above, the tread below), and is no crease. One that
-    /// gives no edge so measured keeps its first measure.
+    /// gives no edge so measured keeps its first measure. Returns whether
+    /// any line was measured again.
     pub(super) fn classify_corners(
         &mut self,
         window: Option<(f32, f32)>,
         (depth, camera): (&DepthImage, &PinholeCamera),
         up: &Vector3<f64>,
         min_rise_m: f64,
-    ) {
+    ) -> bool {
         let Self { kept, points, .. } = self;
+        let mut remeasured = false;
         for e in kept.iter_mut() {
             e.convexity = corner::convexity(depth, &e.image);
             if e.convexity >= corner::CREASE_BELOW {
@@ -155,11 +157,13 @@ impl LineScratch {
             if (crease.centroid - e.centroid).dot(up).abs() < min_rise_m / 4.0 {
                 crease.convexity = e.convexity;
                 std::mem::swap(e, &mut crease);
+                remeasured = true;
             } else {
                 e.convexity = 0.0;
             }
             points.spare.push(crease.points);
         }
+        remeasured
     }
 }
 

@@ -431,8 +431,8 @@ impl StairEdgeDetector {
         if let Ok(observation) = observed.as_mut() {
             // Nosings told from creases once the frame is a detection: the plane and its
             // pitch, which decide that, are the lines' as first measured.
-            self.lines.classify_corners(window, (depth, camera), &up, self.config.min_rise_m);
-            take_corners(observation, &self.lines.kept);
+            let remeasured = self.lines.classify_corners(window, (depth, camera), &up, self.config.min_rise_m);
+            take_corners(observation, &self.lines.kept, remeasured);
             survey(observation, (depth, camera), &up, self.config.boundary_px);
         }
         Ok(observed.ok())
@@ -513,10 +513,14 @@ impl StairEdgeDetector {
 
 /// The kept lines' corners into `observation`: each line's convexity, and
 /// the points and ends of the creases measured again at their bottoms
-/// (`LineScratch::classify_corners`). Within the points' capacity.
-fn take_corners(observation: &mut EdgeObservation, kept: &[Edge3]) {
-    observation.points_in_camera.clear();
-    observation.points_in_camera.extend(kept.iter().flat_map(|e| e.points.iter().copied()));
+/// (`LineScratch::classify_corners`), only when some line was `remeasured`:
+/// otherwise the observation already holds the lines' points. Within the
+/// points' capacity.
+fn take_corners(observation: &mut EdgeObservation, kept: &[Edge3], remeasured: bool) {
+    if remeasured {
+        observation.points_in_camera.clear();
+        observation.points_in_camera.extend(kept.iter().flat_map(|e| e.points.iter().copied()));
+    }
     for (line, e) in observation.lines.iter_mut().zip(kept) {
         line.convexity = e.convexity;
         line.ends_in_camera = e.ends;
