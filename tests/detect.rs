@@ -218,3 +218,51 @@ fn frames_looking_down_from_the_head_qualify_against_the_way_down() {
     assert!(from_head >= 20, "{name}: only {from_head} frames from the head see three edges");
     assert!(2 * qualifying >= from_head, "{name}: {qualifying} of {from_head} qualify");
 }
+
+/// A bare floor 0.5-1 m below a camera pitched 40 deg down, where the
+/// Kinect's noise in inverse depth is up to three times what it is at 2-4 m:
+/// with the seeds weighted by the sensor's noise, it gives a fraction of the
+/// noise lines it gives unweighted, and no detection either way.
+#[test]
+fn a_near_floor_seen_steeply_gives_few_lines_of_noise() {
+    let corners = [[0.0, 0.0], [12.0, 0.0], [12.0, 12.0], [0.0, 12.0]];
+    let walls: String = (0..4)
+        .map(|i| format!("[[walls]]\nfloor = \"hall\"\nfrom_m = {:?}\nto_m = {:?}\n", corners[i], corners[(i + 1) % 4]))
+        .collect();
+    let text = format!(
+        r#"name = "hall"
+description = "a bare hall"
+[[floors]]
+name = "hall"
+elevation_m = 0.0
+height_m = 3.0
+[[paths]]
+name = "across"
+floor = "hall"
+waypoints_m = [[2.0, 2.0], [10.0, 2.0], [10.0, 10.0], [2.0, 10.0]]
+{walls}"#
+    );
+    let b = building::parse(&text, Path::new("hall.toml")).unwrap();
+    let route = Some("across".to_string());
+    let mut config = SimConfig { max_frames: Some(150), route, ..SimConfig::default() };
+    config.mount.tilt_deg = 40.0;
+    let sim = Simulation::new(&b, config).unwrap();
+    let camera = sim.config().camera;
+    let weighted = DetectorConfig { noise_weighted_seeds: true, ..DetectorConfig::default() };
+    let mut detectors = [weighted, DetectorConfig::default()].map(|c| StairEdgeDetector::new(c).unwrap());
+    let mut scratch = SimScratch::default();
+    let (mut lines, mut detections) = ([0usize; 2], 0);
+    for k in 0..sim.len() {
+        let frame = sim.frame(k, &mut scratch).unwrap();
+        let up = frame.map_from_camera.rotation.inverse() * nalgebra::Vector3::z();
+        for (i, d) in detectors.iter_mut().enumerate() {
+            let found = d.detect(&frame.depth, &camera, Some(up)).unwrap().is_some();
+            lines[i] += d.stages().candidates.len();
+            detections += usize::from(found);
+        }
+    }
+    println!("{} frames: {} lines weighted, {} unweighted; {detections} detections", sim.len(), lines[0], lines[1]);
+    assert!(sim.len() >= 100, "{} frames", sim.len());
+    assert!(4 * lines[0] <= lines[1], "{} lines weighted against {} unweighted", lines[0], lines[1]);
+    assert_eq!(detections, 0, "a bare floor is no stairway");
+}

@@ -299,6 +299,89 @@ fn derivative_row(up: &[f32], down: &[f32], out: &mut [f32]) {
     }
 }
 
+/// How much of a maximum's gradient counts against the high threshold, so
+/// that one threshold for the edges' seeds holds at every range: the least
+/// noise of inverse depth over the noise at the maximum's depth, where that
+/// is the larger.
+///
+/// A depth sensor's axial noise `sigma(z) = base + quadratic (z - offset)^2`
+/// (Nguyen, Izadi and Lovell, 2012, measured on the Kinect v1) is, in
+/// inverse depth `f`, `sigma(z) / z^2 = base f^2 + quadratic (1 - offset f)^2`.
+/// That is least at `f* = quadratic offset / (base + quadratic offset^2)`
+/// (1.98 m for the Kinect) and within 6 % of its least from there out to
+/// the sensor's 4.5 m, but three times as large at 0.5 m. So the weight is
+/// 1 beyond `1 / f*`, and below it the least over the noise at `f`: the near
+/// floor's noise then seeds edges no more often than the far floor's, while
+/// an edge near the camera, whose jump in the derivative grows as `1 / z^2`
+/// as the noise does, stays as far above the threshold. The weight only
+/// decides which maxima seed edges: which pixels are maxima (so where an
+/// edge lies) and which weak ones a seed links to are decided on the
+/// gradient as it is, so an edge that has a seed keeps every pixel it had.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NoiseWeight {
+    base: f32,
+    quadratic: f32,
+    offset: f32,
+    /// `f*` \[1/m\]: nearer than its inverse, the weight falls below 1.
+    quietest: f32,
+    /// `1 / f*` \[m\].
+    quietest_m: f32,
+    /// The noise at `f*`.
+    least: f32,
+}
+
+impl NoiseWeight {
+    /// Weight 1 everywhere.
+    pub fn none() -> Self {
+        Self { base: 0.0, quadratic: 0.0, offset: 0.0, quietest: f32::INFINITY, quietest_m: 0.0, least: 1.0 }
+    }
+
+    /// The weight of the noise model `sigma(z) = base + quadratic (z - offset)^2` \[m\]
+    /// (`quadratic` \[1/m\], `offset` \[m\]), or [`NoiseWeight::none`] when its noise
+    /// in inverse depth has no least above 0 (`quadratic` or `offset` 0).
+    pub fn of_model(base: f64, quadratic: f64, offset: f64) -> Self {
+        let quietest = quadratic * offset / (base + quadratic * offset * offset);
+        if !(quietest.is_finite() && quietest > 0.0 && base >= 0.0) {
+            return Self::none();
+        }
+        let (base, quadratic, offset) = (base as f32, quadratic as f32, offset as f32);
+        let (quietest, quietest_m) = (quietest as f32, (1.0 / quietest) as f32);
+        let mut weight = Self { base, quadratic, offset, quietest, quietest_m, least: 1.0 };
+        weight.least = weight.noise(weight.quietest);
+        weight
+    }
+
+    /// The noise of inverse depth at inverse depth `f` \[1/m\].
+    #[inline(always)]
+    fn noise(&self, f: f32) -> f32 {
+        let far = 1.0 - self.offset * f;
+        self.base * f * f + self.quadratic * far * far
+    }
+
+    /// The weight at inverse depth `f` \[1/m\]: 1 at and beyond the quietest
+    /// range, and for NaN.
+    #[inline(always)]
+    pub fn at(&self, f: f32) -> f32 {
+        if f > self.quietest {
+            self.least / self.noise(f)
+        } else {
+            1.0
+        }
+    }
+
+    /// The weight's square at depth `z` \[m\] (1 with no reading), for the
+    /// squared gradient.
+    #[inline(always)]
+    fn squared_at_depth(&self, z: f32) -> f32 {
+        if z > 0.0 && z < self.quietest_m {
+            let weight = self.at(1.0 / z);
+            weight * weight
+        } else {
+            1.0
+        }
+    }
+}
+
 /// The squared Sobel magnitude of the middle row of `rows` (of the sums:
 /// the gradient's times 64, without two multiplications a pixel), 0 at both
 /// ends and where any input is NaN. Each row is `out`'s width plus a
@@ -341,6 +424,8 @@ pub struct Suppression<'a> {
     edges: &'a mut Vec<u8>,
     found: &'a mut Vec<u32>,
     scratch: &'a mut LinkScratch,
+    /// The depth image \[m\] and the weight of a candidate's gradient at its depth.
+    noise: Option<(&'a [f32], NoiseWeight)>,
 }
 
 impl<'a> Suppression<'a> {
@@ -377,7 +462,28 @@ impl<'a> Suppression<'a> {
         // In the squared Sobel sums' units: the gradient's times 64, a power
         // of two, which changes no comparison.
         let squared = |g: f32| (8.0 * g) * (8.0 * g);
-        Self { w, h, low2: squared(low), high2: squared(high), edges, found, scratch }
+        Self { w, h, low2: squared(low), high2: squared(high), edges, found, scratch, noise: None }
+    }
+
+    /// The same, each maximum's gradient weighted by `noise` at its depth in
+    /// `depth` (w x h \[m\]) against the high threshold: [`NoiseWeight`].
+    pub fn weighted(mut self, depth: &'a [f32], noise: NoiseWeight) -> Self {
+        self.noise = (noise != NoiseWeight::none() && depth.len() == self.w * self.h).then_some((depth, noise));
+        self
+    }
+
+    /// The mark of a maximum at pixel `k` with the squared gradient `m`: 2
+    /// strong when `m` weighted at its depth passes the high threshold, else
+    /// 1 weak when `m` passes the low one, else 0. So only a seed must pass
+    /// the noise at its depth, and an edge it seeds links on as before.
+    #[inline(always)]
+    fn weighted_mark(&self, k: usize, m: f32) -> u8 {
+        let seed = self.noise.map_or(m, |(depth, noise)| m * noise.squared_at_depth(depth[k]));
+        if seed >= self.high2 {
+            2
+        } else {
+            u8::from(m >= self.low2)
+        }
     }
 
     /// Suppresses row `v` (in `1..h - 1`) given `image`'s rows `v - 1`, `v`
@@ -386,7 +492,6 @@ impl<'a> Suppression<'a> {
     #[inline(always)]
     fn suppress_row(&mut self, v: usize, image: [&[f32]; 3], magnitude: [&[f32]; 3]) {
         let Self { w, h, low2, high2, .. } = *self;
-        let LinkScratch { stack, weak } = &mut *self.scratch;
         if w < 3 || v == 0 || v + 1 >= h || image.iter().chain(&magnitude).any(|r| r.len() != w) {
             return;
         }
@@ -409,10 +514,14 @@ impl<'a> Suppression<'a> {
                 let k0 = v * w + u0;
                 if u0 > 0 && u0 + BLOCK < w {
                     // Inside the border: the whole block at once.
-                    let (strong, weakly) = suppress_block(image, magnitude, u0, (low2, high2), &mut marks);
+                    let (mut strong, mut weakly) = suppress_block(image, magnitude, u0, (low2, high2), &mut marks);
+                    if self.noise.is_some() {
+                        (strong, weakly) = self.reweigh(k0, &block[..BLOCK], strong | weakly, &mut marks);
+                    }
                     self.edges[k0..k0 + BLOCK].copy_from_slice(&marks);
                     // The candidates' indices from the masks' set bits, lowest first.
-                    for (list, mut mask) in [(&mut *stack, strong), (&mut *weak, weakly)] {
+                    let LinkScratch { stack, weak } = &mut *self.scratch;
+                    for (list, mut mask) in [(stack, strong), (weak, weakly)] {
                         while mask != 0 {
                             list.push(k0 as u32 + mask.trailing_zeros());
                             mask &= mask - 1;
@@ -432,17 +541,33 @@ impl<'a> Suppression<'a> {
                         Direction::Falling => (m_up[u - 1], m_down[u + 1]),
                         Direction::Rising => (m_up[u + 1], m_down[u - 1]),
                     };
-                    if m >= a && m > b {
-                        self.edges[k] = if m >= high2 { 2 } else { 1 };
-                        if m >= high2 {
-                            stack.push(k as u32)
-                        } else {
-                            weak.push(k as u32)
-                        }
+                    let mark = if m >= a && m > b { self.weighted_mark(k, m) } else { 0 };
+                    let LinkScratch { stack, weak } = &mut *self.scratch;
+                    match mark {
+                        2 => stack.push(k as u32),
+                        1 => weak.push(k as u32),
+                        _ => continue,
                     }
+                    self.edges[k] = mark;
                 }
             }
         }
+    }
+
+    /// The marks of the block from pixel `k0` whose maxima over the low
+    /// threshold are `candidates` (bits), their gradient `block` weighted
+    /// at their depth: into `marks`, and the masks of the strong and the weak.
+    #[inline(always)]
+    fn reweigh(&self, k0: usize, block: &[f32], mut candidates: u32, marks: &mut [u8; BLOCK]) -> (u32, u32) {
+        let mut masks = (0u32, 0u32);
+        while candidates != 0 {
+            let j = candidates.trailing_zeros() as usize;
+            candidates &= candidates - 1;
+            marks[j] = self.weighted_mark(k0 + j, block[j]);
+            masks.0 |= u32::from(marks[j] == 2) << j;
+            masks.1 |= u32::from(marks[j] == 1) << j;
+        }
+        masks
     }
 
     /// The hysteresis: weak edges survive when connected to strong ones.
@@ -710,6 +835,32 @@ mod tests {
         out
     }
 
+    /// The Kinect v1's noise model's weight.
+    fn kinect() -> NoiseWeight {
+        NoiseWeight::of_model(0.0012, 0.0019, 0.4)
+    }
+
+    #[test]
+    fn the_noise_weight_evens_out_the_noise_of_inverse_depth() {
+        let weight = kinect();
+        // The quietest range, from the model's least in inverse depth.
+        assert!((1.0 / weight.quietest - 1.98).abs() < 0.01, "{}", 1.0 / weight.quietest);
+        for z in [0.5f32, 0.7, 1.0, 1.5, 1.9] {
+            let f = 1.0 / z;
+            let sigma = 0.0012 + 0.0019 * (z - 0.4).powi(2);
+            // The weighted noise is the least at every range nearer than the quietest.
+            let weighted = weight.at(f) * sigma / (z * z);
+            assert!((weighted / weight.least - 1.0).abs() < 1e-4, "z {z}: {weighted} against {}", weight.least);
+        }
+        assert!((weight.at(2.0) - 1.0 / 3.18).abs() < 0.01, "three times the noise at 0.5 m: {}", weight.at(2.0));
+        for f in [1.0 / 2.0, 1.0 / 4.5, 0.0, f32::NAN, f32::NEG_INFINITY] {
+            assert_eq!(weight.at(f), 1.0, "f {f}");
+        }
+        for (base, quadratic, offset) in [(0.001, 0.0, 0.4), (0.001, 0.002, 0.0), (f64::NAN, 0.001, 0.4)] {
+            assert_eq!(NoiseWeight::of_model(base, quadratic, offset), NoiseWeight::none());
+        }
+    }
+
     /// [`filter`]'s four steps as four passes over whole images: its reference.
     pub(super) fn four_passes(depth: &[f32], w: usize, h: usize) -> (Vec<f32>, Vec<f32>, Vec<u8>) {
         let inverse: Vec<f32> = depth.iter().map(|&z| if is_valid(z) { 1.0 / z } else { f32::NAN }).collect();
@@ -813,6 +964,29 @@ mod tests {
             // With a higher strong threshold, no more than those.
             let weak_linked = run(&image, w, h, low, high);
             assert!(weak_linked.iter().zip(&expected).all(|(&x, &y)| x <= y), "{w} x {h}");
+            // Weighted by the noise at each pixel's depth (0.4-3.4 m, some with no reading): the
+            // same maxima, strong where the weighted gradient passes the high threshold, weak
+            // where it does not but the gradient passes the low one; seeds lost only near.
+            let depth: Vec<f32> = (0..w * h).map(|_| if next() < 0.05 { 0.0 } else { 0.4 + 3.0 * next() }).collect();
+            let weight = kinect();
+            let marks: Vec<u8> = (0..w * h)
+                .map(|k| match expected[k] {
+                    0 => 0,
+                    _ if m[k] * weight.squared_at_depth(depth[k]) >= 64.0 * high * high => 2,
+                    _ => u8::from(m[k] >= 64.0 * low * low),
+                })
+                .collect();
+            let (mut s, mut e, mut f) = (LinkScratch::default(), Vec::new(), Vec::new());
+            let mut suppression =
+                Suppression::new((w, h), (low, high), &mut s, &mut e, &mut f).weighted(&depth, weight);
+            for v in 1..h - 1 {
+                suppression.suppress_row(v, rows(&image, w, v), rows(&m, w, v));
+            }
+            assert_eq!(e, marks, "{w} x {h}, weighted");
+            let unweighted = |k: usize| m[k] >= 64.0 * high * high;
+            let lost = (0..w * h).filter(|&k| marks[k] == 1 && unweighted(k));
+            assert!(lost.clone().count() > 0, "{w} x {h}: some seeds too weak for their depth");
+            assert!(lost.clone().all(|k| depth[k] > 0.0 && depth[k] < 1.98), "{w} x {h}: only near ones");
         }
     }
 

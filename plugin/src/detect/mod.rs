@@ -82,6 +82,29 @@ pub struct DetectorConfig {
     pub canny_low: f32,
     /// Canny high threshold \[1/m per px^2\]. Default `0.0010`.
     pub canny_high: f32,
+    /// Raise Canny's high threshold (the edges' seeds) by the sensor's
+    /// noise at each maximum's depth, so that it holds at every range:
+    /// nearer than where the noise in inverse depth is least (1.98 m for the
+    /// Kinect), a maximum's gradient counts as much as that least over the
+    /// noise at its depth (see `canny::NoiseWeight`). Default `false`. A
+    /// floor 0.5-1 m away, three to 1.3 times as noisy in inverse depth as
+    /// one 2-4 m away, is otherwise covered in edges of noise: with it, a
+    /// camera looking down a flight from its head takes a fifth of the time
+    /// a frame and detects the flight a little more often, but near edges
+    /// seen from the foot with weak seeds are lost too, and on flights seen
+    /// through balusters the step depth's mean error rose from 0.34 to 0.52 cm
+    /// (`docs/design.md`, "The seeds' threshold by range").
+    pub noise_weighted_seeds: bool,
+    /// The sensor's axial depth noise for `noise_weighted_seeds`,
+    /// `sigma(z) = noise_base_m + noise_quadratic_per_m (z - noise_offset_m)^2`
+    /// \[m\]. Defaults: the Kinect v1 as Nguyen, Izadi and Lovell (2012)
+    /// measured it, `0.0012` m, `0.0019` 1/m and `0.4` m. A
+    /// `noise_quadratic_per_m` or `noise_offset_m` of 0 weights nothing.
+    pub noise_base_m: f64,
+    /// See `noise_base_m` \[1/m\].
+    pub noise_quadratic_per_m: f64,
+    /// See `noise_base_m` \[m\].
+    pub noise_offset_m: f64,
     /// Edge pixels this close to a pixel with no reading are dropped \[px\]. Default `2`.
     pub boundary_px: usize,
     /// Hough votes before a line is followed, 1 to 255. Default `20`.
@@ -139,6 +162,10 @@ impl Default for DetectorConfig {
         Self {
             canny_low: 0.0005,
             canny_high: 0.0010,
+            noise_weighted_seeds: false,
+            noise_base_m: 0.0012,
+            noise_quadratic_per_m: 0.0019,
+            noise_offset_m: 0.4,
             boundary_px: 2,
             hough_threshold: 20,
             hough_window_deg: 90,
@@ -305,6 +332,8 @@ pub enum Rejection {
 #[derive(Debug)]
 pub struct StairEdgeDetector {
     config: DetectorConfig,
+    /// Canny's input's weight by the sensor's noise, from the config.
+    noise: canny::NoiseWeight,
     filter: canny::FilterScratch,
     holes: Vec<u8>,
     /// Canny's input, w x h from a 64-byte boundary ([`canny::aligned`]),
@@ -329,6 +358,10 @@ impl StairEdgeDetector {
         if !(config.canny_low > 0.0 && config.canny_high >= config.canny_low) {
             return bad("canny_low", &config.canny_low, "must be > 0 and at most canny_high");
         }
+        let noise = [config.noise_base_m, config.noise_quadratic_per_m, config.noise_offset_m];
+        if !noise.iter().all(|x| x.is_finite() && *x >= 0.0) {
+            return bad("noise_base_m", &format!("{noise:?}"), "and the other noise terms must be finite and >= 0");
+        }
         if !(1..=255).contains(&config.hough_threshold) {
             return bad("hough_threshold", &config.hough_threshold, "must lie in 1..=255");
         }
@@ -343,6 +376,10 @@ impl StairEdgeDetector {
             return bad("direction_bin_deg", &config.direction_bin_deg, "and min_line_px must be > 0");
         }
         Ok(Self {
+            noise: match config.noise_weighted_seeds {
+                true => canny::NoiseWeight::of_model(noise[0], noise[1], noise[2]),
+                false => canny::NoiseWeight::none(),
+            },
             config,
             filter: canny::FilterScratch::default(),
             holes: Vec::new(),
@@ -454,7 +491,8 @@ impl StairEdgeDetector {
         let out = canny::Filtered { derivative, holes: &mut self.holes };
         let thresholds = (self.config.canny_low, self.config.canny_high);
         let mut suppression =
-            canny::Suppression::new((w, h), thresholds, &mut self.link, &mut self.edges, &mut self.found);
+            canny::Suppression::new((w, h), thresholds, &mut self.link, &mut self.edges, &mut self.found)
+                .weighted(depth.data(), self.noise);
         canny::filter(depth.data(), w, h, &mut self.filter, out, &mut suppression);
         suppression.link();
         self.stages.canny_input.clear();
