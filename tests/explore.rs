@@ -6,7 +6,7 @@ use std::path::Path;
 use stairway::explore::{explore, ExploreSetup, Policy};
 use stairway_sim::building::{self, SurveyedMap};
 
-use crate::common::{file_in, fresh, office, robot, stairway_ok};
+use crate::common::{file_in, fresh, office, robot, stairway, stairway_ok};
 
 #[test]
 fn spot_climbs_to_the_upper_floor_and_the_flat_policy_stays_below() {
@@ -47,6 +47,30 @@ fn a_start_inside_a_wall_or_on_no_floor_is_an_error_naming_it() {
     let none = stairway_costmap::Waypoint { floor: 7, xy_m: [10.0, 4.0] };
     let err = explore(&b, &ExploreSetup::new(robot("spot"), none), &mut |_, _| {}).err().expect("an error");
     assert!(err.to_string().contains("floor 7 does not exist"), "{err}");
+}
+
+#[test]
+fn a_bad_mapper_config_is_an_error_naming_it() {
+    // In the library: a detector config out of range, named.
+    let start = SurveyedMap::of(office(), 0.05).place("start").unwrap();
+    let mut setup = ExploreSetup::new(robot("spot"), start);
+    setup.mapper.detector.canny_low = -1.0;
+    let err = explore(office(), &setup, &mut |_, _| {}).err().expect("an error");
+    assert!(format!("{err:#}").contains("canny_low"), "{err:#}");
+    // On the command line: an unknown key, with its file.
+    let file = file_in("explore-config", "mapper.toml");
+    std::fs::write(&file, "[detector]\nnoise_weighted_seed = true\n").unwrap();
+    let out = stairway(
+        &["explore", "maps/two-floor-office", "--robot", "maps/robots/spot.toml", "--config"]
+            .into_iter()
+            .chain([file.to_str().unwrap(), "--max-time", "5"])
+            .collect::<Vec<_>>(),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("mapper.toml") && stderr.contains("noise_weighted_seed"),
+        "{stderr}"
+    );
 }
 
 #[test]

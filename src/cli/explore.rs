@@ -10,7 +10,7 @@ use stairway::explore::{explore, ExploreReport, ExploreRun, ExploreSetup, Policy
 use stairway_costmap::{RobotProfile, Waypoint};
 use stairway_sim::building::{Building, SurveyedMap};
 
-use super::flags::{load_building, progress_bar_with};
+use super::flags::{load_building, mapper_config, progress_bar_with};
 
 /// Arguments of `stairway explore`.
 #[derive(clap::Args)]
@@ -54,6 +54,10 @@ pub struct ExploreArgs {
     /// Feed the odometry's poses as they are, without aligning frames to the walls mapped.
     #[arg(long)]
     no_align: bool,
+    /// Mapper config for every robot (TOML: `[detector]`, `[model]`, `[octree]`,
+    /// `[elevation]`, `[schedule]`), as `stairway run` takes.
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// Folder for `report.json`.
     #[arg(long, default_value = "out/explore")]
     out: PathBuf,
@@ -69,6 +73,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     if !(args.max_time.is_finite() && args.max_time >= 0.0) {
         bail!("--max-time {}: must be a number of seconds, at least 0", args.max_time);
     }
+    let mapper = mapper_config(args.config.as_deref())?;
     let setup_of = |robot: &PathBuf, start: &str| -> Result<ExploreSetup> {
         let robot = RobotProfile::load(robot)?;
         let start = super::plan::place_or(&survey, start, true).with_context(|| format!("start {start:?}"))?;
@@ -76,6 +81,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
             max_time_s: args.max_time,
             seed: args.seed,
             policy: args.policy,
+            mapper: mapper.clone(),
             ..ExploreSetup::new(robot, start)
         };
         if args.no_align {

@@ -25,7 +25,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use anyhow::{anyhow, Result};
 use serde::{Deserialize, Serialize};
 use stairway_costmap::{RobotProfile, Waypoint};
-use stairway_plugin::{OccupancyGrid, Portal, StairwayMapper};
+use stairway_plugin::{MapperConfig, OccupancyGrid, Portal, StairwayMapper};
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
@@ -194,15 +194,15 @@ impl FleetLink {
     }
 
     /// At a plan: saves `mapper`; when its restart is due, replaces it by
-    /// the one restored from the file and reopens the session. Returns
-    /// whether it restarted.
-    pub fn upkeep(&mut self, mapper: &mut StairwayMapper, time_s: f64) -> Result<bool> {
+    /// the one restored from the file with `config` and reopens the session.
+    /// Returns whether it restarted.
+    pub fn upkeep(&mut self, mapper: &mut StairwayMapper, config: &MapperConfig, time_s: f64) -> Result<bool> {
         use crate::live::snapshot::{self, Stored};
         let Some((path, restart_at)) = self.snapshot.clone() else { return Ok(false) };
         if restart_at.is_some_and(|t| time_s >= t) {
             let stored = snapshot::read(&path)?;
             let before = mapper.stairways().len();
-            *mapper = StairwayMapper::restore(stairway_plugin::MapperConfig::default(), stored.mapper)
+            *mapper = StairwayMapper::restore(config.clone(), stored.mapper)
                 .map_err(|e| anyhow!("{}: {e}", path.display()))?;
             self.disconnect();
             self.reopen()?;

@@ -98,6 +98,8 @@ pub struct ExploreSetup {
     pub align: Option<AlignConfig>,
     /// Every n-th frame fed is aligned. Default `5` (2 Hz).
     pub align_every: usize,
+    /// The robot's mapper: detector, modeler, maps. Default: the mapper's defaults.
+    pub mapper: MapperConfig,
 }
 
 impl ExploreSetup {
@@ -116,6 +118,7 @@ impl ExploreSetup {
             odometry: OdometryConfig::default(),
             align: Some(AlignConfig::default()),
             align_every: 5,
+            mapper: MapperConfig::default(),
         }
     }
 }
@@ -214,7 +217,7 @@ fn run_one(
         robot_id: fleet.as_ref().map_or_else(|| setup.robot.name.clone(), |f| f.id().to_owned()),
         fleet,
         robot: LiveRobot::new(start, mount_of(&setup.robot), setup.odometry.clone(), setup.seed),
-        mapper: StairwayMapper::new(MapperConfig::default()).context("the mapper")?,
+        mapper: StairwayMapper::new(setup.mapper.clone()).context("the mapper config")?,
         camera: PinholeCamera::kinect_v1(),
         noise: NoiseConfig::default(),
         path: Vec::new(),
@@ -478,7 +481,7 @@ impl Driver<'_> {
     fn fleet_upkeep(&mut self) -> Result<bool> {
         let time_s = self.robot.time_s();
         match self.fleet.as_mut() {
-            Some(f) => f.upkeep(&mut self.mapper, time_s),
+            Some(f) => f.upkeep(&mut self.mapper, &self.setup.mapper, time_s),
             None => Ok(false),
         }
     }

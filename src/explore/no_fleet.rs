@@ -4,7 +4,7 @@
 
 use anyhow::Result;
 use stairway_costmap::{RobotProfile, Waypoint};
-use stairway_plugin::{OccupancyGrid, Portal, StairwayMapper};
+use stairway_plugin::{MapperConfig, OccupancyGrid, Portal, StairwayMapper};
 
 /// A link to a fleet, which cannot be made without Zenoh.
 #[derive(Debug)]
@@ -18,7 +18,7 @@ impl FleetLink {
     pub fn reached(&mut self, _time_s: f64) {
         match *self {}
     }
-    pub fn upkeep(&mut self, _mapper: &mut StairwayMapper, _time_s: f64) -> Result<bool> {
+    pub fn upkeep(&mut self, _mapper: &mut StairwayMapper, _config: &MapperConfig, _time_s: f64) -> Result<bool> {
         match *self {}
     }
     pub fn share(&mut self, _mapper: &StairwayMapper, _grids: &[OccupancyGrid], _robot: &RobotProfile, _time_s: f64) {
