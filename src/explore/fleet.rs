@@ -56,6 +56,9 @@ pub const CLAIM_TTL_S: f64 = 30.0;
 
 /// Floor grids go out at most this often \[s of simulated time\].
 pub const GRIDS_EVERY_S: f64 = 5.0;
+/// How long the merger listens on after the robots stop \[s\], for their
+/// last shares (loopback delivers in milliseconds; a merge takes a few).
+pub const FINAL_SHARE_S: f64 = 0.5;
 
 /// The robots' one simulated time.
 #[derive(Debug)]
@@ -565,6 +568,8 @@ pub fn explore_fleet(building: &super::Building, setups: &[super::ExploreSetup],
             .collect();
         (results, watcher.join().unwrap_or(None))
     });
+    // The robots' last shares on their way to the merger before it stops.
+    std::thread::sleep(std::time::Duration::from_secs_f64(FINAL_SHARE_S));
     let fleet = merger.shutdown()?;
     if let Some(r) = router.into_inner().unwrap_or_else(|e| e.into_inner()) {
         r.close().wait().map_err(zenoh_error)?;

@@ -242,7 +242,10 @@ fn run_one(
         Policy::Explore | Policy::Flat => driver.explore(progress)?,
     }
     driver.mapper.finish();
-    if let Some(f) = &driver.fleet {
+    if let Some(f) = driver.fleet.as_mut() {
+        // The models as the last refit left them, which no plan has shared yet.
+        let grids = driver.mapper.floor_grids();
+        f.share(&driver.mapper, &grids, &setup.robot, driver.robot.time_s());
         f.stop(driver.robot.time_s());
     }
     let report = driver.report(wall.elapsed().as_secs_f64());
