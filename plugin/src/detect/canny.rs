@@ -331,24 +331,19 @@ pub struct NoiseWeight {
 }
 
 impl NoiseWeight {
-    /// Weight 1 everywhere.
-    pub fn none() -> Self {
-        Self { base: 0.0, quadratic: 0.0, offset: 0.0, quietest: f32::INFINITY, quietest_m: 0.0, least: 1.0 }
-    }
-
     /// The weight of the noise model `sigma(z) = base + quadratic (z - offset)^2` \[m\]
-    /// (`quadratic` \[1/m\], `offset` \[m\]), or [`NoiseWeight::none`] when its noise
-    /// in inverse depth has no least above 0 (`quadratic` or `offset` 0).
-    pub fn of_model(base: f64, quadratic: f64, offset: f64) -> Self {
+    /// (`quadratic` \[1/m\], `offset` \[m\]), or `None` (weight 1 everywhere) when its
+    /// noise in inverse depth has no least above 0 (`quadratic` or `offset` 0).
+    pub fn of_model(base: f64, quadratic: f64, offset: f64) -> Option<Self> {
         let quietest = quadratic * offset / (base + quadratic * offset * offset);
         if !(quietest.is_finite() && quietest > 0.0 && base >= 0.0) {
-            return Self::none();
+            return None;
         }
         let (base, quadratic, offset) = (base as f32, quadratic as f32, offset as f32);
         let (quietest, quietest_m) = (quietest as f32, (1.0 / quietest) as f32);
         let mut weight = Self { base, quadratic, offset, quietest, quietest_m, least: 1.0 };
         weight.least = weight.noise(weight.quietest);
-        weight
+        Some(weight)
     }
 
     /// The noise of inverse depth at inverse depth `f` \[1/m\].
@@ -465,10 +460,10 @@ impl<'a> Suppression<'a> {
         Self { w, h, low2: squared(low), high2: squared(high), edges, found, scratch, noise: None }
     }
 
-    /// The same, each maximum's gradient weighted by `noise` at its depth in
-    /// `depth` (w x h \[m\]) against the high threshold: [`NoiseWeight`].
-    pub fn weighted(mut self, depth: &'a [f32], noise: NoiseWeight) -> Self {
-        self.noise = (noise != NoiseWeight::none() && depth.len() == self.w * self.h).then_some((depth, noise));
+    /// The same, each maximum's gradient weighted by `noise` (if any) at its
+    /// depth in `depth` (w x h \[m\]) against the high threshold: [`NoiseWeight`].
+    pub fn weighted(mut self, depth: &'a [f32], noise: Option<NoiseWeight>) -> Self {
+        self.noise = noise.filter(|_| depth.len() == self.w * self.h).map(|n| (depth, n));
         self
     }
 
@@ -837,7 +832,7 @@ mod tests {
 
     /// The Kinect v1's noise model's weight.
     fn kinect() -> NoiseWeight {
-        NoiseWeight::of_model(0.0012, 0.0019, 0.4)
+        NoiseWeight::of_model(0.0012, 0.0019, 0.4).expect("a least above 0")
     }
 
     #[test]
@@ -857,7 +852,7 @@ mod tests {
             assert_eq!(weight.at(f), 1.0, "f {f}");
         }
         for (base, quadratic, offset) in [(0.001, 0.0, 0.4), (0.001, 0.002, 0.0), (f64::NAN, 0.001, 0.4)] {
-            assert_eq!(NoiseWeight::of_model(base, quadratic, offset), NoiseWeight::none());
+            assert_eq!(NoiseWeight::of_model(base, quadratic, offset), None);
         }
     }
 
@@ -978,7 +973,7 @@ mod tests {
                 .collect();
             let (mut s, mut e, mut f) = (LinkScratch::default(), Vec::new(), Vec::new());
             let mut suppression =
-                Suppression::new((w, h), (low, high), &mut s, &mut e, &mut f).weighted(&depth, weight);
+                Suppression::new((w, h), (low, high), &mut s, &mut e, &mut f).weighted(&depth, Some(weight));
             for v in 1..h - 1 {
                 suppression.suppress_row(v, rows(&image, w, v), rows(&m, w, v));
             }

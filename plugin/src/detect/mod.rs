@@ -332,8 +332,8 @@ pub enum Rejection {
 #[derive(Debug)]
 pub struct StairEdgeDetector {
     config: DetectorConfig,
-    /// Canny's input's weight by the sensor's noise, from the config.
-    noise: canny::NoiseWeight,
+    /// The seeds' weight by the sensor's noise, with `noise_weighted_seeds`.
+    noise: Option<canny::NoiseWeight>,
     filter: canny::FilterScratch,
     holes: Vec<u8>,
     /// Canny's input, w x h from a 64-byte boundary ([`canny::aligned`]),
@@ -376,10 +376,10 @@ impl StairEdgeDetector {
             return bad("direction_bin_deg", &config.direction_bin_deg, "and min_line_px must be > 0");
         }
         Ok(Self {
-            noise: match config.noise_weighted_seeds {
-                true => canny::NoiseWeight::of_model(noise[0], noise[1], noise[2]),
-                false => canny::NoiseWeight::none(),
-            },
+            noise: config
+                .noise_weighted_seeds
+                .then(|| canny::NoiseWeight::of_model(noise[0], noise[1], noise[2]))
+                .flatten(),
             config,
             filter: canny::FilterScratch::default(),
             holes: Vec::new(),
