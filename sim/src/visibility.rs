@@ -6,10 +6,15 @@
 //! An edge counts as seen when at least [`EdgeVisibility::min_visible_m`] of
 //! its nosing line is in the image, within range and not hidden behind
 //! anything, by the frame's noise-free render: a sample point of the edge is
-//! visible when some pixel next to its projection is no nearer than the point
-//! (less a tolerance). At an occluding nosing the pixels just above it show
-//! the riser behind, farther away, so the nosing counts as visible; behind a
-//! wall or a higher step every neighbour is nearer. The sensor must also
+//! visible when some pixel next to its projection shows a surface at the
+//! point's own depth (within a tolerance), the nosing's riser or tread. At an
+//! occluding nosing the pixels on one side show what lies behind it, farther
+//! away, and those on the other its own step; behind a wall or a higher step
+//! every neighbour is nearer. A nosing hidden behind a flight's head, seen
+//! from above along the flight's own slope, projects onto the head's
+//! silhouette, where every neighbour shows either the floor in front (nearer)
+//! or what lies beyond (farther): it is not seen, though it lies within a
+//! pixel of the silhouette. The sensor must also
 //! have seen it: at least half of the 5 x 5 pixels around the projection
 //! hold a reading in the sensor's depth image (a tread seen at grazing
 //! incidence from far away returns almost nothing, and neither the paper's
@@ -30,7 +35,10 @@ pub struct EdgeVisibility {
     pub max_range_m: f64,
     /// Visible length an edge needs \[m\]. Default 0.3 m: 40 px at 4.3 m, the detector's default shortest line.
     pub min_visible_m: f64,
-    /// How much nearer than the edge a pixel may be and still show it \[m\].
+    /// How far from the edge's depth a pixel's surface may be and still show
+    /// it \[m\]: 3 cm, over the few millimetres a pixel's footprint spans on a
+    /// riser or tread next to the nosing at these ranges, and under a step's
+    /// rise or run.
     pub tolerance_m: f64,
 }
 
@@ -154,7 +162,7 @@ impl EdgeVisibility {
         let unhidden = (-1..=1).any(|dv| {
             (-1..=1).any(|du| {
                 let z = f64::from(ideal.depth_m[((v + dv) * w + u + du) as usize]);
-                z > 0.0 && z >= p.z - self.tolerance_m
+                z > 0.0 && (z - p.z).abs() <= self.tolerance_m
             })
         });
         let readings = (-2..=2)
