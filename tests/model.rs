@@ -225,8 +225,12 @@ fn flights_seen_from_their_heads_are_modeled_going_up_and_anchored_at_the_head()
     use stairway_plugin::SeenFrom;
     let walled = descending_jobs(DescendingSet::Walled, Path::new("maps/paper-trials")).unwrap();
     let open = descending_jobs(DescendingSet::Open, Path::new("maps/paper-trials")).unwrap();
-    // A random walled flight and a flight with one side open, each seen only from the floor above it.
-    for (name, b, config) in [walled[6].clone(), open[0].clone()] {
+    // A random walled flight and a flight with one side open, each seen only from the floor above it,
+    // and a balustraded one of which one detection of 99 has its centroid a centimetre over the
+    // robot's floor (the head's nosing and its neighbours): it is seen from above all the same, and
+    // the flight is not taken for one whose foot is the head's own floor.
+    assert_eq!(open[16].0, "balustrade-down-7");
+    for (name, b, config) in [walled[6].clone(), open[0].clone(), open[16].clone()] {
         let sim = stairway_sim::Simulation::new(&b, config).unwrap();
         let truth = sim.truth()[0].clone();
         assert!(sim.floor_z() > truth.bottom_m[2] + 0.2, "{name}: the robot drives on the floor above");

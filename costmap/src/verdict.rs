@@ -183,7 +183,12 @@ fn limits(robot: &RobotProfile, portal: &Portal, direction: Direction) -> Vec<Li
             limit: f64::from(robot.max_steps),
             value: f64::from(portal.step_count),
             std_error: 0.0,
-            partial: (!portal.seen.head).then_some("the head was not seen: the flight may go on"),
+            partial: match (portal.seen.foot, portal.seen.head) {
+                (true, true) => None,
+                (true, false) => Some("the head was not seen: the flight may go on"),
+                (false, true) => Some("the foot was not seen: the flight may go on down"),
+                (false, false) => Some("neither end was seen: the flight may go on"),
+            },
         });
     }
     out
@@ -366,6 +371,11 @@ mod tests {
         assert_eq!(judge(&limited, &long, &VerdictConfig::default()).outcome, Traversability::NotTraversable);
         // A robot with no step limit does not care about the head.
         assert!(judge(&robot(0.2, 40.0), &open, &VerdictConfig::default()).ok);
+        // Seen from its head only, as a robot looking down sees it: the foot may lie farther down.
+        let from_above = Portal { seen: stairway_plugin::Seen { foot: false, ..whole.seen }, ..whole.clone() };
+        let v = judge(&limited, &from_above, &VerdictConfig::default());
+        assert_eq!((v.ok, v.outcome), (false, Traversability::Uncertain));
+        assert!(v.reasons.iter().any(|r| r.contains("at least 10") && r.contains("foot was not seen")), "{v:?}");
         // A width seen from one side only: 0.5 m may be more than the 0.6 m asked for.
         let narrow = Portal { width_m: 0.5, seen: stairway_plugin::Seen { sides: 1, ..whole.seen }, ..whole.clone() };
         let v = judge(&robot(0.2, 40.0), &narrow, &VerdictConfig::default());

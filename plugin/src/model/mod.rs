@@ -480,11 +480,7 @@ impl Extent {
         let centre = map_from_camera * observation.centroid_in_camera();
         let mut sides = [false; 2];
         let mut saw_whole = false;
-        // Seen from above, each nosing is an occluding edge along its whole
-        // length, and the walks along it read the tread below for empty space
-        // beside the flight: its ends say nothing yet, and its width stays a lower bound.
-        let surveyed = if from_above { &[][..] } else { &observation.lines[..] };
-        for line in surveyed {
+        for line in &observation.lines {
             let [a, b] = line.ends_in_camera.map(|p| map_from_camera * p);
             if !(band.0..=band.1).contains(&((a.z + b.z) / 2.0)) {
                 continue;
@@ -688,20 +684,41 @@ impl Stairway {
         }
     }
 
-    /// The floors at the foot and the head, as the observations know them:
-    /// the robot's own floor below and above, else a floor seen beyond the
-    /// lowest nosing by enough observations from above.
-    fn floors(&self) -> Floors {
+    /// The floor the robot stood on for its observations from below (at the
+    /// foot) and from above (at the head), each the mean over them. Both on
+    /// one floor (less than `min_rise_m` apart) cannot be: a flight's head
+    /// stands a riser or more above its foot, so the fewer observations, one
+    /// stray detection at the robot's floor height, taken for the other end,
+    /// are not counted as having seen an end.
+    fn vantages(&self, min_rise_m: f64) -> (Option<f64>, Option<f64>) {
         let below = self.observations.saturating_sub(self.above);
-        let foot = (below > 0).then(|| self.floor_sum / below as f64).or_else(|| self.extent.foot_below());
-        Floors { foot, head: (self.above > 0).then(|| self.head_sum / self.above as f64) }
+        let foot = (below > 0).then(|| self.floor_sum / below as f64);
+        let head = (self.above > 0).then(|| self.head_sum / self.above as f64);
+        match (foot, head) {
+            (Some(f), Some(h)) if h - f < min_rise_m => {
+                if self.above > below {
+                    (None, head)
+                } else {
+                    (foot, None)
+                }
+            }
+            ends => ends,
+        }
     }
 
-    /// Where the flight was seen from.
-    fn seen_from(&self) -> SeenFrom {
-        match (self.observations > self.above, self.above > 0) {
-            (true, true) => SeenFrom::Both,
-            (false, true) => SeenFrom::Above,
+    /// The floors at the foot and the head, as the observations know them:
+    /// the robot's own floor below and above ([`Self::vantages`]), else a
+    /// floor seen beyond the lowest nosing by enough observations from above.
+    fn floors(&self, min_rise_m: f64) -> Floors {
+        let (foot, head) = self.vantages(min_rise_m);
+        Floors { foot: foot.or_else(|| self.extent.foot_below()), head }
+    }
+
+    /// Where the flight was seen from ([`Self::vantages`]).
+    fn seen_from(&self, min_rise_m: f64) -> SeenFrom {
+        match self.vantages(min_rise_m) {
+            (Some(_), Some(_)) => SeenFrom::Both,
+            (None, Some(_)) => SeenFrom::Above,
             _ => SeenFrom::Below,
         }
     }
@@ -713,6 +730,33 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_distr::{Distribution, Normal};
     use rand_pcg::Pcg64Mcg;
+
+    /// A tracked stairway of `below` observations from the floor at `foot` and `above` from the floor at `head`.
+    fn seen_by(below: usize, foot: f64, above: usize, head: f64) -> Stairway {
+        let mut s = Stairway::new(0, 0.01);
+        s.observations = below + above;
+        s.above = above;
+        s.floor_sum = foot * below as f64;
+        s.head_sum = head * above as f64;
+        s
+    }
+
+    #[test]
+    fn one_floor_is_not_both_ends_of_a_flight() {
+        // Looked down on from a floor 0.59 m up, with one detection of 99 made a centimetre over
+        // that floor (the head's nosing and its neighbours) and so taken for one from the foot.
+        let from_head = seen_by(1, 0.59, 98, 0.59);
+        assert_eq!(from_head.vantages(0.05), (None, Some(0.59)));
+        assert_eq!(from_head.seen_from(0.05), SeenFrom::Above);
+        // Seen from its foot, with one stray detection just under the floor.
+        let from_foot = seen_by(40, 0.0, 1, 0.0);
+        assert_eq!(from_foot.vantages(0.05), (Some(0.0), None));
+        assert_eq!(from_foot.seen_from(0.05), SeenFrom::Below);
+        // Seen from both floors, 1.4 m apart: both ends.
+        let both = seen_by(30, 0.0, 20, 1.4);
+        assert_eq!(both.vantages(0.05), (Some(0.0), Some(1.4)));
+        assert_eq!(both.seen_from(0.05), SeenFrom::Both);
+    }
 
     /// Nosing points of a flight rising along `yaw` from a foot at `(x, y)` on the floor at `floor`.
     fn flight(foot: [f64; 2], yaw: f64, floor: f64, (h, d, w, n): (f64, f64, f64, usize), seed: u64) -> VoxelGrid {

@@ -171,10 +171,10 @@ impl StairwayTracker {
         if config.prune_after_observations > 0 {
             s.grid.prune(u32::try_from(config.prune_after_observations).unwrap_or(u32::MAX));
         }
-        let fitted = fit_model(&s.grid, s.floors(), &config, s.id as u64);
+        let fitted = fit_model(&s.grid, s.floors(config.min_edge_height_m), &config, s.id as u64);
         let Some(mut model) = fitted else { return };
         model.seen = s.extent.seen(&model);
-        model.seen_from = s.seen_from();
+        model.seen_from = s.seen_from(config.min_edge_height_m);
         let whole = (model.seen.sides == 2 && u64::from(s.extent.whole_frames) >= MIN_WIDTH_OBSERVATIONS)
             .then(|| s.extent.whole.mode_width())
             .flatten()
