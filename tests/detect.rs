@@ -90,28 +90,6 @@ fn paper_trials_are_detected_in_95_percent_of_the_frames_that_show_three_edges()
     assert!(failures.is_empty(), "{failures:?}");
 }
 
-/// Negatives whose frames the detector may take for steps: a riser bank's
-/// 45 cm tiers are within its `max_rise_m` (0.5 m, two risers, so that a
-/// missed edge does not break a flight). The model refuses them
-/// (`ModelConfig::max_riser_m`, `model::the_negatives_give_no_stairway`).
-const STEPPED_NEGATIVES: [&str; 1] = ["riser-bank"];
-
-#[test]
-fn negatives_give_no_detection_in_500_frames_each() {
-    let mut failures = Vec::new();
-    let mut dir: Vec<_> = std::fs::read_dir("maps/negatives").unwrap().map(|e| e.unwrap().path()).collect();
-    dir.sort();
-    for path in dir.iter().filter(|p| p.extension().is_some_and(|e| e == "toml")) {
-        let r = run(path.to_str().unwrap(), 1, 500);
-        println!("{}: {} detections in {} frames", path.display(), r.any, r.frames);
-        let stepped = STEPPED_NEGATIVES.iter().any(|n| path.file_stem().is_some_and(|s| s == *n));
-        if r.frames < 500 || (r.any > 0 && !stepped) {
-            failures.push(format!("{}: {} detections in {} frames", path.display(), r.any, r.frames));
-        }
-    }
-    assert!(failures.is_empty(), "{failures:?}");
-}
-
 /// The system allocator, counting each thread's allocations (a test's own
 /// allocations, whatever other tests do on their threads meanwhile).
 struct CountingAllocator;

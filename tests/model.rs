@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
-use stairway::eval::{self, Case};
+use stairway::eval::{self, Case, Figures};
 use stairway_plugin::model::{fit_model, voxel::VoxelGrid};
 use stairway_plugin::{DetectorConfig, ModelConfig};
 use stairway_sim::building;
@@ -16,30 +16,36 @@ fn print(cases: &[Case]) {
     }
 }
 
-/// Mean absolute errors over a set, checked against limits `[h, d, W, P]` (m, m, m, deg).
-fn check(set: &str, cases: &[Case], limits: [f64; 4]) {
+/// Mean absolute errors over a set, checked against `limits`.
+fn check(set: &str, cases: &[Case], limits: Figures) {
     print(cases);
     assert!(cases.iter().all(|c| c.estimate.is_some() && c.observations < 100), "{set}: a case without a model");
     let (mean, _) = eval::summary(cases).unwrap();
-    println!("{set}: mean abs error h {:.4} m, d {:.4} m, W {:.4} m, P {:.3} deg", mean[0], mean[1], mean[2], mean[3]);
+    println!(
+        "{set}: mean abs error h {:.4} m, d {:.4} m, W {:.4} m, P {:.3} deg",
+        mean.step_height_m, mean.step_depth_m, mean.width_m, mean.pitch_deg
+    );
     let names = ["step height", "step depth", "width", "pitch"];
-    for k in 0..4 {
-        assert!(mean[k] <= limits[k], "{set}: mean abs error of {} is {:.4}, limit {}", names[k], mean[k], limits[k]);
+    for ((name, m), limit) in names.iter().zip(mean.columns()).zip(limits.columns()) {
+        assert!(m <= limit, "{set}: mean abs error of {name} is {m:.4}, limit {limit}");
     }
 }
+
+/// The targets: 0.5 cm, 0.5 cm, 3 cm, 0.5 deg (the paper: 1.7 cm, 1.2 cm, 17.3 cm, 2.3 deg).
+const TABLE_ONE_TARGET: Figures = Figures { step_height_m: 0.005, step_depth_m: 0.005, width_m: 0.03, pitch_deg: 0.5 };
 
 #[test]
 fn table_one_on_the_paper_trials_beats_the_paper() {
     // The targets: 0.5 cm, 0.5 cm, 3 cm, 0.5 deg (the paper: 1.7 cm, 1.2 cm, 17.3 cm, 2.3 deg).
     let cases = eval::paper_trials(Path::new("maps/paper-trials"), &ModelConfig::default()).unwrap();
-    check("trials", &cases, [0.005, 0.005, 0.03, 0.5]);
+    check("trials", &cases, TABLE_ONE_TARGET);
 }
 
 #[test]
 fn twenty_random_flights_beat_the_paper() {
     // The targets: 0.5 cm, 0.5 cm, 3 cm, 0.5 deg.
     let cases = eval::random_set(&ModelConfig::default()).unwrap();
-    check("random", &cases, [0.005, 0.005, 0.03, 0.5]);
+    check("random", &cases, TABLE_ONE_TARGET);
 }
 
 /// Models reported over a whole simulated sequence (at 10 Hz), with the drifting odometry poses.
@@ -100,13 +106,14 @@ fn open_sides_balusters_and_a_tall_flight_say_what_was_seen() {
     let cases = family_cases(&picks);
     print(&cases);
     for c in &cases {
-        let (e, seen, steps) = (c.estimate.unwrap(), c.seen.unwrap(), c.step_count.unwrap());
+        let (e, seen, steps) = (c.errors().unwrap(), c.seen.unwrap(), c.step_count.unwrap());
         println!("{}: seen {seen:?}, {steps} steps of {}", c.name, c.truth_step_count);
-        assert!((e[0] - c.truth[0]).abs() < 0.01 && (e[1] - c.truth[1]).abs() < 0.01, "{}: h, d {e:?}", c.name);
+        assert!(e.step_height_m < 0.01 && e.step_depth_m < 0.01, "{}: h, d off by {e:?}", c.name);
         // Every approach ends a metre from the foot, over open floor.
         assert!(seen.foot, "{}: the floor before the first riser is in every view", c.name);
         if seen.sides == 2 {
-            assert!((e[2] - c.truth[2]).abs() <= 0.06, "{}: width {:.3} m, truth {:.3} m", c.name, e[2], c.truth[2]);
+            let (width, truth) = (c.estimate.unwrap().width_m, c.truth.width_m);
+            assert!(e.width_m <= 0.06, "{}: width {width:.3} m, truth {truth:.3} m", c.name);
         }
         if seen.head {
             assert_eq!(steps, c.truth_step_count, "{}: the head was seen, so the count is whole", c.name);
@@ -138,19 +145,53 @@ fn creases_behind_the_treads_are_not_taken_for_nosings() {
     print(&cases);
     for c in &cases {
         let e = c.errors().unwrap_or_else(|| panic!("{}: no model", c.name));
-        assert!(e[0] <= 0.01 && e[1] <= 0.01, "{}: h, d off by {:.3}, {:.3} m", c.name, e[0], e[1]);
-        assert!(e[3] <= 1.0, "{}: pitch off by {:.2} deg", c.name, e[3]);
+        assert!(e.step_height_m <= 0.01 && e.step_depth_m <= 0.01, "{}: h, d off by {e:?}", c.name);
+        assert!(e.pitch_deg <= 1.0, "{}: pitch off by {:.2} deg", c.name, e.pitch_deg);
     }
 }
 
 #[test]
-fn the_negatives_give_no_stairway() {
+fn every_frame_of_every_negative_gives_no_stairway() {
+    // Each scene's whole default sweep, every frame of it (30 Hz), through the detector and
+    // the tracker with the drifting odometry poses, a thread a scene. Single-frame
+    // detections are counted (the README gives them); none may add up to a stairway.
     let mut dir: Vec<_> = std::fs::read_dir("maps/negatives").unwrap().map(|e| e.unwrap().path()).collect();
+    dir.retain(|p| p.extension().is_some_and(|e| e == "toml"));
     dir.sort();
-    for path in dir.iter().filter(|p| p.extension().is_some_and(|e| e == "toml")) {
-        let models = models_of(path.to_str().unwrap());
-        assert!(models.is_empty(), "{}: {} stairways", path.display(), models.len());
+    let results: Vec<_> = std::thread::scope(|s| {
+        let runs: Vec<_> = dir
+            .iter()
+            .map(|path| {
+                s.spawn(move || {
+                    let b = building::load(path).unwrap();
+                    let sim = Simulation::new(&b, SimConfig::default()).unwrap();
+                    let (detector, model) = (DetectorConfig::default(), ModelConfig::default());
+                    let frames = eval::sim_frames(&sim, 1, true);
+                    let r =
+                        eval::run_frames(frames, &sim.config().camera, sim.floor_z(), &detector, &model, usize::MAX);
+                    (sim.len(), r.unwrap())
+                })
+            })
+            .collect();
+        runs.into_iter().map(|run| run.join().unwrap()).collect()
+    });
+    let (mut frames, mut detections, mut failures) = (0, 0, Vec::new());
+    for (path, (length, r)) in dir.iter().zip(&results) {
+        println!(
+            "{}: {} single-frame detections in {} frames, {} stairways",
+            path.display(),
+            r.detections,
+            r.frames,
+            r.models.len()
+        );
+        assert_eq!(r.frames, *length, "{}: every frame is read", path.display());
+        (frames, detections) = (frames + r.frames, detections + r.detections);
+        if !r.models.is_empty() {
+            failures.push(format!("{}: {} stairways", path.display(), r.models.len()));
+        }
     }
+    println!("all negatives: {detections} single-frame detections in {frames} frames");
+    assert!(failures.is_empty(), "{failures:?}");
 }
 
 #[test]

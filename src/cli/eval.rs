@@ -161,10 +161,11 @@ fn print_table(set: &str, cases: &[Case]) {
     println!("{:>12}{:>16}", "steps", "seen f/h/sides");
     for c in cases {
         print!("{:<22}{:>5}", c.name, c.observations);
-        for k in 0..4 {
+        for (k, scale) in SCALE.iter().enumerate() {
+            let truth = c.truth.columns()[k] * scale;
             let cell = match c.estimate {
-                Some(e) => format!("{:.1} ({:.1})", e[k] * SCALE[k], c.truth[k] * SCALE[k]),
-                None => format!("- ({:.1})", c.truth[k] * SCALE[k]),
+                Some(e) => format!("{:.1} ({truth:.1})", e.columns()[k] * scale),
+                None => format!("- ({truth:.1})"),
             };
             print!("{cell:>22}");
         }
@@ -175,6 +176,7 @@ fn print_table(set: &str, cases: &[Case]) {
         println!("{:>12}{seen:>16}", format!("{steps} ({})", c.truth_step_count));
     }
     if let Some((mean, std)) = eval::summary(cases) {
+        let (mean, std) = (mean.columns(), std.columns());
         print!("{:<27}", "mean abs error (std)");
         for k in 0..4 {
             print!("{:>22}", format!("{:.2} ({:.2})", mean[k] * SCALE[k], std[k] * SCALE[k]));
@@ -212,8 +214,9 @@ fn convergence_plot(cases: &[Case]) -> RgbImage {
             image.put_pixel(ox + 20, oy + y, Rgb([0, 0, 0]));
         }
         for (c, case) in cases.iter().enumerate() {
-            let truth = case.truth[k];
-            let points: Vec<(f64, f64)> = case.convergence.iter().map(|(n, v)| (*n as f64, v[k] / truth)).collect();
+            let truth = case.truth.columns()[k];
+            let points: Vec<(f64, f64)> =
+                case.convergence.iter().map(|(n, v)| (*n as f64, v.columns()[k] / truth)).collect();
             for pair in points.windows(2) {
                 let to_px = |(n, r): (f64, f64)| {
                     let x = 20.0 + n / 100.0 * f64::from(w - 30);

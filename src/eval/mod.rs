@@ -28,13 +28,14 @@ pub struct SequenceResult {
     pub qualifying: Qualifying,
     /// The reported models.
     pub models: Vec<StairwayModel>,
-    /// Per refit of the stairway with the most observations: observations and `[h, d, W, P]`.
-    pub convergence: Vec<(usize, [f64; 4])>,
+    /// Per refit of the stairway with the most observations: observations and its figures.
+    pub convergence: Vec<(usize, Figures)>,
 }
 
-/// Runs detection, tracking and modeling over `sim`, with the camera pose
-/// from odometry (drift on) when `odometry`, else the true one, on at most
-/// `max_observations` detections (see [`run_frames`]).
+/// Runs detection, tracking and modeling over every [`FRAME_STRIDE`]-th
+/// frame of `sim`, with the camera pose from odometry (drift on) when
+/// `odometry`, else the true one, on at most `max_observations` detections
+/// (see [`run_frames`]).
 pub fn run_sequence(
     sim: &Simulation,
     detector: &DetectorConfig,
@@ -42,17 +43,33 @@ pub fn run_sequence(
     max_observations: usize,
     odometry: bool,
 ) -> anyhow::Result<SequenceResult> {
+    run_frames(
+        sim_frames(sim, FRAME_STRIDE, odometry),
+        &sim.config().camera,
+        sim.floor_z(),
+        detector,
+        model,
+        max_observations,
+    )
+}
+
+/// Every `stride`-th frame of `sim` with what its truth shows, posed by
+/// odometry when `odometry`, else truly.
+pub fn sim_frames(
+    sim: &Simulation,
+    stride: usize,
+    odometry: bool,
+) -> impl Iterator<Item = anyhow::Result<EvalFrame>> + '_ {
     let mut scratch = SimScratch::default();
     let camera = sim.config().camera;
     let visibility = EdgeVisibility::default();
-    let frames = (0..sim.len()).step_by(FRAME_STRIDE).map_while(|k| {
+    (0..sim.len()).step_by(stride.max(1)).map_while(move |k| {
         let frame = sim.frame(k, &mut scratch)?;
         let view = visibility.in_view(sim.truth(), &camera, &frame.map_from_camera, scratch.ideal(), &frame.depth);
         let pose = if odometry { frame.odom_from_camera } else { frame.map_from_camera };
         let qualifies = view.iter().any(StairInView::qualifies);
         Some(Ok(EvalFrame { depth: frame.depth, map_from_camera: pose, qualifies }))
-    });
-    run_frames(frames, &camera, sim.floor_z(), detector, model, max_observations)
+    })
 }
 
 /// Frames whose truth says they show a flight well enough to be detected
@@ -136,8 +153,8 @@ pub fn run_frames(
         let (observation, pose) = &observed[j * detections / keep.max(1)];
         tracker.observe(observation, pose, floor_z);
         if let Some(m) = tracker.stairways().into_iter().max_by_key(|m| m.observations) {
-            let entry = (m.observations, [m.step_height_m, m.step_depth_m, m.width_m(), m.pitch_deg]);
-            if convergence.last().is_none_or(|(n, _): &(usize, [f64; 4])| *n != entry.0) {
+            let entry = (m.observations, Figures::of_model(m));
+            if convergence.last().is_none_or(|(n, _): &(usize, Figures)| *n != entry.0) {
                 convergence.push(entry);
             }
         }
@@ -147,6 +164,64 @@ pub fn run_frames(
     Ok(SequenceResult { frames: count, detections, qualifying, models, convergence })
 }
 
+/// A flight's four figures of Table I: step height, step depth and width
+/// (m) and pitch (deg). In JSON it is the array `[h, d, W, P]`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[serde(into = "[f64; 4]")]
+pub struct Figures {
+    /// Step height (m).
+    pub step_height_m: f64,
+    /// Step depth (m).
+    pub step_depth_m: f64,
+    /// Width (m).
+    pub width_m: f64,
+    /// Pitch (deg).
+    pub pitch_deg: f64,
+}
+
+impl Figures {
+    /// A model's figures.
+    pub fn of_model(m: &StairwayModel) -> Self {
+        Self {
+            step_height_m: m.step_height_m,
+            step_depth_m: m.step_depth_m,
+            width_m: m.width_m(),
+            pitch_deg: m.pitch_deg,
+        }
+    }
+
+    /// A flight's true figures.
+    pub fn of_truth(t: &StairTruth) -> Self {
+        Self {
+            step_height_m: t.step_height_m,
+            step_depth_m: t.step_depth_m,
+            width_m: t.width_m,
+            pitch_deg: t.pitch_deg,
+        }
+    }
+
+    /// The figures in Table I's column order, for tables and plots.
+    pub fn columns(self) -> [f64; 4] {
+        [self.step_height_m, self.step_depth_m, self.width_m, self.pitch_deg]
+    }
+
+    /// `f` of each figure with the same figure of `other`.
+    pub fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        Self {
+            step_height_m: f(self.step_height_m, other.step_height_m),
+            step_depth_m: f(self.step_depth_m, other.step_depth_m),
+            width_m: f(self.width_m, other.width_m),
+            pitch_deg: f(self.pitch_deg, other.pitch_deg),
+        }
+    }
+}
+
+impl From<Figures> for [f64; 4] {
+    fn from(f: Figures) -> Self {
+        f.columns()
+    }
+}
+
 /// One evaluated stairway: estimate against truth.
 #[derive(Clone, Debug, Serialize)]
 pub struct Case {
@@ -154,10 +229,10 @@ pub struct Case {
     pub name: String,
     /// Observations used.
     pub observations: usize,
-    /// Estimate `[h, d, W, P]` (m, m, m, deg), if a model came out.
-    pub estimate: Option<[f64; 4]>,
-    /// Truth `[h, d, W, P]`.
-    pub truth: [f64; 4],
+    /// The estimate, if a model came out.
+    pub estimate: Option<Figures>,
+    /// The truth.
+    pub truth: Figures,
     /// Models reported in the sequence.
     pub models: usize,
     /// Steps modeled, if a model came out.
@@ -172,20 +247,16 @@ pub struct Case {
     pub detections: usize,
     /// Frames that qualify, and of those the frames with a detection.
     pub qualifying: Qualifying,
-    /// Convergence of the main model: observations and `[h, d, W, P]`.
+    /// Convergence of the main model: observations and its figures.
     #[serde(skip)]
-    pub convergence: Vec<(usize, [f64; 4])>,
+    pub convergence: Vec<(usize, Figures)>,
 }
 
 impl Case {
-    /// Absolute errors `[h, d, W, P]`, if there is an estimate.
-    pub fn errors(&self) -> Option<[f64; 4]> {
-        self.estimate.map(|e| [0, 1, 2, 3].map(|k| (e[k] - self.truth[k]).abs()))
+    /// Absolute errors, if there is an estimate.
+    pub fn errors(&self) -> Option<Figures> {
+        self.estimate.map(|e| e.zip(self.truth, |a, b| (a - b).abs()))
     }
-}
-
-fn truth_row(t: &StairTruth) -> [f64; 4] {
-    [t.step_height_m, t.step_depth_m, t.width_m, t.pitch_deg]
 }
 
 /// Evaluates the flight `truth` against a run's models: the model nearest its centroid.
@@ -199,8 +270,8 @@ pub fn evaluate(name: &str, result: &SequenceResult, truth: &StairTruth) -> Case
     Case {
         name: name.to_string(),
         observations: model.map_or(0, |m| m.observations),
-        estimate: model.map(|m| [m.step_height_m, m.step_depth_m, m.width_m(), m.pitch_deg]),
-        truth: truth_row(truth),
+        estimate: model.map(Figures::of_model),
+        truth: Figures::of_truth(truth),
         models: result.models.len(),
         step_count: model.map(|m| m.step_count),
         truth_step_count: truth.step_count,
@@ -214,24 +285,33 @@ pub fn evaluate(name: &str, result: &SequenceResult, truth: &StairTruth) -> Case
 
 /// A set's figures for `stairway eval --json`: the mean absolute errors
 /// (width over the cases whose two sides were both seen, when any case
-/// says what it saw), `width_cases`, and `step_count_exact` over the cases
-/// whose head was seen.
+/// says what it saw), `width_cases`, `step_count_exact` over the cases
+/// whose head was seen, `step_count_exact_whole` over those whose foot and
+/// head both were, and `step_count_over`: the cases counted more steps than
+/// they have.
 pub fn set_summary(cases: &[Case]) -> Option<serde_json::Value> {
     let (mean, _) = summary(cases)?;
     let both_sides: Vec<Case> = cases.iter().filter(|c| c.seen.is_some_and(|s| s.sides == 2)).cloned().collect();
-    let width = summary(&both_sides).map(|(m, _)| m[2]);
+    let width = summary(&both_sides).map(|(m, _)| m.width_m);
     let headed: Vec<&Case> = cases.iter().filter(|c| c.seen.is_some_and(|s| s.head)).collect();
     let exact = headed.iter().filter(|c| c.step_count == Some(c.truth_step_count)).count();
+    // Seen from its head, a flight's far end is its foot: the count is whole only where both were seen.
+    let whole: Vec<&Case> = headed.iter().copied().filter(|c| c.seen.is_some_and(|s| s.foot)).collect();
+    let whole_exact = whole.iter().filter(|c| c.step_count == Some(c.truth_step_count)).count();
+    let over = cases.iter().filter(|c| c.step_count.is_some_and(|n| n > c.truth_step_count)).count();
     let qualifying = Qualifying::of(cases);
     Some(serde_json::json!({
-        "step_height_m": mean[0],
-        "step_depth_m": mean[1],
+        "step_height_m": mean.step_height_m,
+        "step_depth_m": mean.step_depth_m,
         "width_m": width,
-        "width_all_m": mean[2],
-        "pitch_deg": mean[3],
+        "width_all_m": mean.width_m,
+        "pitch_deg": mean.pitch_deg,
         "width_cases": both_sides.len(),
         "step_count_exact": (!headed.is_empty()).then(|| exact as f64 / headed.len() as f64),
         "head_seen_cases": headed.len(),
+        "step_count_exact_whole": (!whole.is_empty()).then(|| whole_exact as f64 / whole.len() as f64),
+        "whole_seen_cases": whole.len(),
+        "step_count_over": over,
         "qualifying_frames": qualifying.frames,
         "qualifying_detected": qualifying.rate(),
         "cases": cases.len(),
@@ -240,15 +320,16 @@ pub fn set_summary(cases: &[Case]) -> Option<serde_json::Value> {
 }
 
 /// Mean and standard deviation of the absolute errors over cases with an estimate.
-pub fn summary(cases: &[Case]) -> Option<([f64; 4], [f64; 4])> {
-    let errors: Vec<[f64; 4]> = cases.iter().filter_map(Case::errors).collect();
+pub fn summary(cases: &[Case]) -> Option<(Figures, Figures)> {
+    let errors: Vec<Figures> = cases.iter().filter_map(Case::errors).collect();
     if errors.is_empty() {
         return None;
     }
     let n = errors.len() as f64;
-    let mean = [0, 1, 2, 3].map(|k| errors.iter().map(|e| e[k]).sum::<f64>() / n);
-    let std = [0, 1, 2, 3].map(|k| (errors.iter().map(|e| (e[k] - mean[k]).powi(2)).sum::<f64>() / n).sqrt());
-    Some((mean, std))
+    let mean = errors.iter().fold(Figures::default(), |s, e| s.zip(*e, |a, b| a + b / n));
+    let std =
+        errors.iter().fold(Figures::default(), |s, e| s.zip(e.zip(mean, |a, m| (a - m).powi(2)), |a, b| a + b / n));
+    Some((mean, std.zip(std, |v, _| v.sqrt())))
 }
 
 /// Simulated frames are taken at 10 Hz (every third of the 30 Hz sweep): the
