@@ -31,19 +31,17 @@ fn check(set: &str, cases: &[Case], limits: Figures) {
     }
 }
 
-/// The targets: 0.5 cm, 0.5 cm, 3 cm, 0.5 deg (the paper: 1.7 cm, 1.2 cm, 17.3 cm, 2.3 deg).
+/// Table I's targets: 0.5 cm, 0.5 cm, 3 cm, 0.5 deg (the paper: 1.7 cm, 1.2 cm, 17.3 cm, 2.3 deg).
 const TABLE_ONE_TARGET: Figures = Figures { step_height_m: 0.005, step_depth_m: 0.005, width_m: 0.03, pitch_deg: 0.5 };
 
 #[test]
 fn table_one_on_the_paper_trials_beats_the_paper() {
-    // The targets: 0.5 cm, 0.5 cm, 3 cm, 0.5 deg (the paper: 1.7 cm, 1.2 cm, 17.3 cm, 2.3 deg).
     let cases = eval::paper_trials(Path::new("maps/paper-trials"), &ModelConfig::default()).unwrap();
     check("trials", &cases, TABLE_ONE_TARGET);
 }
 
 #[test]
 fn twenty_random_flights_beat_the_paper() {
-    // The targets: 0.5 cm, 0.5 cm, 3 cm, 0.5 deg.
     let cases = eval::random_set(&ModelConfig::default()).unwrap();
     check("random", &cases, TABLE_ONE_TARGET);
 }

@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use image::{Rgb, RgbImage};
 use serde_json::json;
 use stairway::eval::families::{DescendingSet, Family};
-use stairway::eval::{self, Case, EvalFrame};
+use stairway::eval::{self, Case, EvalFrame, Figures};
 use stairway::input::tum::TumRecording;
 use stairway::output::sim_recording::TruthFile;
 use stairway_plugin::{DetectorConfig, ModelConfig};
@@ -161,11 +161,11 @@ fn print_table(set: &str, cases: &[Case]) {
     println!("{:>12}{:>16}", "steps", "seen f/h/sides");
     for c in cases {
         print!("{:<22}{:>5}", c.name, c.observations);
-        for (k, scale) in SCALE.iter().enumerate() {
-            let truth = c.truth.columns()[k] * scale;
-            let cell = match c.estimate {
-                Some(e) => format!("{:.1} ({truth:.1})", e.columns()[k] * scale),
-                None => format!("- ({truth:.1})"),
+        let estimate = c.estimate.map(Figures::columns);
+        for (k, (truth, scale)) in c.truth.columns().into_iter().zip(SCALE).enumerate() {
+            let cell = match estimate {
+                Some(e) => format!("{:.1} ({:.1})", e[k] * scale, truth * scale),
+                None => format!("- ({:.1})", truth * scale),
             };
             print!("{cell:>22}");
         }

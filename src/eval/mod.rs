@@ -205,6 +205,11 @@ impl Figures {
         [self.step_height_m, self.step_depth_m, self.width_m, self.pitch_deg]
     }
 
+    /// `f` of each figure.
+    pub fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        self.zip(self, |a, _| f(a))
+    }
+
     /// `f` of each figure with the same figure of `other`.
     pub fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
         Self {
@@ -329,7 +334,7 @@ pub fn summary(cases: &[Case]) -> Option<(Figures, Figures)> {
     let mean = errors.iter().fold(Figures::default(), |s, e| s.zip(*e, |a, b| a + b / n));
     let std =
         errors.iter().fold(Figures::default(), |s, e| s.zip(e.zip(mean, |a, m| (a - m).powi(2)), |a, b| a + b / n));
-    Some((mean, std.zip(std, |v, _| v.sqrt())))
+    Some((mean, std.map(f64::sqrt)))
 }
 
 /// Simulated frames are taken at 10 Hz (every third of the 30 Hz sweep): the
