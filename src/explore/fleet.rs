@@ -56,9 +56,12 @@ pub const CLAIM_TTL_S: f64 = 30.0;
 
 /// Floor grids go out at most this often \[s of simulated time\].
 pub const GRIDS_EVERY_S: f64 = 5.0;
-/// How long the merger listens on after the robots stop \[s\], for their
-/// last shares (loopback delivers in milliseconds; a merge takes a few).
-pub const FINAL_SHARE_S: f64 = 0.5;
+/// The longest the merger listens on after the robots stop \[s\], until it
+/// has heard each robot's last share (by the fleet state's last-heard time
+/// per robot): loopback delivers in milliseconds and a merge takes a few,
+/// so only a share lost (a link cut or a router restarting as it went)
+/// keeps it waiting this long.
+pub const FINAL_SHARE_S: f64 = 2.0;
 
 /// The robots' one simulated time.
 #[derive(Debug)]
@@ -156,6 +159,8 @@ pub struct FleetLink {
     snapshot: Option<(std::path::PathBuf, Option<f64>)>,
     /// The cuts and restarts it went through (a cut not yet over is back at NaN).
     faults: Vec<FaultEvent>,
+    /// When it last put its stairways, on the link \[Unix s\].
+    last_share_unix_s: Option<f64>,
 }
 
 impl FleetLink {
@@ -174,6 +179,7 @@ impl FleetLink {
             cut: None,
             snapshot: None,
             faults: Vec::new(),
+            last_share_unix_s: None,
         })
     }
 
@@ -284,7 +290,13 @@ impl FleetLink {
         let findings = Findings { frame_id: "map", mapper, portals: &portals, verdicts: &verdicts };
         let list: Vec<_> = mapper.stairways().into_iter().map(|m| findings.stairway_report(m)).collect();
         match serde_json::to_vec(&list) {
-            Ok(bytes) => self.put(robot_key(&self.id, "stairways"), bytes),
+            Ok(bytes) => {
+                if self.session.is_some() {
+                    // Before the put, so that the merger's time of hearing it is later.
+                    self.last_share_unix_s = Some(crate::live::fleet::unix_now_s());
+                }
+                self.put(robot_key(&self.id, "stairways"), bytes)
+            }
             Err(e) => tracing::warn!("{}: stairways: {e}", self.id),
         }
         if self.grids_sent_s.is_some_and(|t| time_s - t < GRIDS_EVERY_S) {
@@ -568,8 +580,12 @@ pub fn explore_fleet(building: &super::Building, setups: &[super::ExploreSetup],
             .collect();
         (results, watcher.join().unwrap_or(None))
     });
-    // The robots' last shares on their way to the merger before it stops.
-    std::thread::sleep(std::time::Duration::from_secs_f64(FINAL_SHARE_S));
+    let last: Vec<(String, f64)> = results
+        .iter()
+        .filter_map(|r: &Result<(super::ExploreRun, Option<FleetLink>)>| r.as_ref().ok()?.1.as_ref())
+        .filter_map(|link| Some((link.id.clone(), link.last_share_unix_s?)))
+        .collect();
+    drain(&merger, &last);
     let fleet = merger.shutdown()?;
     if let Some(r) = router.into_inner().unwrap_or_else(|e| e.into_inner()) {
         r.close().wait().map_err(zenoh_error)?;
@@ -585,6 +601,25 @@ pub fn explore_fleet(building: &super::Building, setups: &[super::ExploreSetup],
     }
     let report = super::report::fleet_report(&runs, &worlds, wall.elapsed().as_secs_f64());
     Ok(FleetRun { report, runs, fleet, faults })
+}
+
+/// Waits until `merger` has heard from each robot of `last` (its id and when
+/// it put its last share, Unix s) since that share, at most [`FINAL_SHARE_S`].
+fn drain(merger: &crate::live::fleet::FleetService, last: &[(String, f64)]) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(FINAL_SHARE_S);
+    loop {
+        let heard = merger.state().robots;
+        let waiting: Vec<&str> =
+            last.iter().filter(|(id, t)| !heard.get(id).is_some_and(|h| h >= t)).map(|(id, _)| id.as_str()).collect();
+        if waiting.is_empty() {
+            return;
+        }
+        if std::time::Instant::now() >= deadline {
+            tracing::warn!("the fleet merger stops without the last share of {}", waiting.join(", "));
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
 }
 
 /// The run's own router, listening on `listen`.
