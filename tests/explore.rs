@@ -74,6 +74,20 @@ fn a_bad_mapper_config_is_an_error_naming_it() {
 }
 
 #[test]
+fn a_fleet_run_logs_to_standard_error_and_its_json_stays_whole() {
+    // Zenoh logs at info level as its sessions open and close: every line of it must go to
+    // standard error, and standard output hold the report alone.
+    let fleet = "maps/robots/spot.toml,maps/robots/wheelchair.toml";
+    let args = ["explore", "maps/two-floor-office", "--fleet", fleet, "--max-time", "2", "--json"];
+    let out = crate::common::stairway_command().args(args).env("RUST_LOG", "info").output().unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("INFO"), "nothing logged: {stderr}");
+    let r: serde_json::Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    assert_eq!(r["robots"].as_array().map(Vec::len), Some(2), "{r}");
+}
+
+#[test]
 fn the_oracle_cli_writes_its_report_coverage_and_floor_maps() {
     // Forty simulated seconds of the oracle's tour: the true maps, the true pose, the same
     // camera and pipeline scoring what it saw.

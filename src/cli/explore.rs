@@ -10,7 +10,7 @@ use stairway::explore::{explore, ExploreReport, ExploreRun, ExploreSetup, Policy
 use stairway_costmap::{RobotProfile, Waypoint};
 use stairway_sim::building::{Building, SurveyedMap};
 
-use super::flags::{load_building, mapper_config, progress_bar_with};
+use super::flags::{init_logging, load_building, mapper_config, progress_bar_with};
 
 /// Arguments of `stairway explore`.
 #[derive(clap::Args)]
@@ -68,6 +68,9 @@ pub struct ExploreArgs {
 
 /// Runs `stairway explore`.
 pub fn run(args: &ExploreArgs) -> Result<()> {
+    // The fleet's and the links' warnings (a share refused, a merger stopping without a robot's
+    // last share) to standard error, as `stairway node` and `stairway fleet` print theirs.
+    init_logging();
     let building = load_building(&args.building)?;
     let survey = SurveyedMap::of(&building, 0.05);
     if !(args.max_time.is_finite() && args.max_time >= 0.0) {

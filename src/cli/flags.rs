@@ -215,6 +215,11 @@ pub fn stop_signal(duration: Option<f64>) -> Result<mpsc::Receiver<&'static str>
     Ok(rx)
 }
 
+/// Logs to standard error, at `RUST_LOG`'s levels, else warnings only. (Zenoh's
+/// own `init_log_from_env_or` writes to standard output, where `--json` goes.)
 pub fn init_logging() {
-    zenoh::init_log_from_env_or("warn");
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
+    // A second call finds the logger set and changes nothing.
+    let _already = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }
