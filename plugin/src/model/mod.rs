@@ -16,6 +16,7 @@ mod extent;
 mod fit;
 pub mod outliers;
 pub mod ransac;
+mod stands;
 pub mod steps;
 mod tracker;
 pub mod voxel;
@@ -27,6 +28,7 @@ use crate::detect::EdgeObservation;
 pub use extent::EdgeLengths;
 use extent::Extent;
 pub use fit::{fit_model, register_to_lattice, Floors};
+use stands::CameraStands;
 pub use tracker::{StairwayTracker, TrackerState};
 use voxel::VoxelGrid;
 
@@ -358,6 +360,17 @@ impl StairwayModel {
             && (p.z - z).abs() <= 0.5
     }
 
+    /// How high `p` stands over the plane of the nosings, measured
+    /// vertically \[m\]: positive on the side the treads face, negative
+    /// under the flight. The plane rises at the pitch through the centroid,
+    /// which lies on the nosings' lattice whatever the floors and the count.
+    pub fn height_over_nosings(&self, p: &Point3<f64>) -> f64 {
+        let (c, s) = (self.yaw_rad.cos(), self.yaw_rad.sin());
+        let [cx, cy, cz] = self.centroid_m;
+        let along = (p.x - cx) * c + (p.y - cy) * s;
+        p.z - (cz + along * self.pitch_deg.to_radians().tan())
+    }
+
     /// Width W \[m\].
     pub fn width_m(&self) -> f64 {
         self.size_m.width
@@ -413,6 +426,12 @@ pub struct Stairway {
     /// Observations made from above the flight (the robot at its head).
     #[serde(default)]
     above: usize,
+    /// Where the camera stood for the observations.
+    #[serde(default)]
+    stands: CameraStands,
+    /// The latest refit found the camera mostly under the flight's nosings.
+    #[serde(default)]
+    seen_from_under: bool,
     model: Option<StairwayModel>,
     history: Vec<Parameters>,
     #[serde(default)]
@@ -432,6 +451,8 @@ impl Stairway {
             floor_sum: 0.0,
             head_sum: 0.0,
             above: 0,
+            stands: CameraStands::default(),
+            seen_from_under: false,
             model: None,
             history: Vec::new(),
             lengths: EdgeLengths::default(),
@@ -578,6 +599,45 @@ mod tests {
         }
     }
 
+    /// A camera 2 m back from the origin along -x, 0.5 m up: before the foot of every flight
+    /// the tests below put at or beyond the origin.
+    fn standing_back() -> Isometry3<f64> {
+        Isometry3::translation(-2.0, 0.0, 0.5)
+    }
+
+    /// An observation of `points` (in the map) by the camera at `map_from_camera`.
+    fn seen_from(points: Vec<Point3<f64>>, map_from_camera: &Isometry3<f64>) -> EdgeObservation {
+        of_points(points.into_iter().map(|p| map_from_camera.inverse_transform_point(&p)).collect())
+    }
+
+    #[test]
+    fn edges_that_fit_a_flight_only_with_the_camera_under_it_are_no_stairway() {
+        let (h, d) = (0.18, 0.28);
+        let points: Vec<Point3<f64>> =
+            flight([0.0, 0.0], 0.0, 0.0, (h, d, 1.0, 6), 5).centroids().into_iter().map(|(_, p)| p).collect();
+        // Past the top (x 1.4 m) at 0.5 m, the camera is under the nosings' plane: shelves whose
+        // higher boards stand out further look so, and a flight's treads never do.
+        let under = Isometry3::translation(4.0, 0.0, 0.5);
+        let mut tracker = StairwayTracker::new(ModelConfig::default()).unwrap();
+        for _ in 0..10 {
+            tracker.observe(&seen_from(points.clone(), &under), &under, 0.0);
+        }
+        tracker.refit_all();
+        let model = tracker.tracked()[0].model().expect("the edges are modelled");
+        assert!(model.height_over_nosings(&Point3::new(4.0, 0.0, 0.5)) < -2.0);
+        assert!(tracker.stairways().is_empty(), "tracked, not reported");
+        // The same edges from before the foot, and from the head (1.08 m up, 0.3 m past the top
+        // nosing, within 0.5 / tan(pitch) = 0.78 m of it): a stairway.
+        for camera in [standing_back(), Isometry3::translation(1.7, 0.0, 1.08 + 0.5)] {
+            let mut tracker = StairwayTracker::new(ModelConfig::default()).unwrap();
+            for _ in 0..10 {
+                tracker.observe(&seen_from(points.clone(), &camera), &camera, 0.0);
+            }
+            tracker.refit_all();
+            assert_eq!(tracker.stairways().len(), 1, "seen from {:?}", camera.translation);
+        }
+    }
+
     #[test]
     fn an_observation_shifted_along_the_ascent_is_moved_back_onto_the_lattice() {
         let yaw = 0.4f64;
@@ -647,14 +707,14 @@ mod tests {
             points.extend((0..20).map(|_| {
                 Point3::new(rng.random_range(-1.0..3.0), rng.random_range(-2.0..2.0), rng.random_range(0.1..1.5))
             }));
-            of_points(points)
+            seen_from(points, &standing_back())
         };
         let run = |prune_after_observations: usize| {
             let config = ModelConfig { prune_after_observations, ..ModelConfig::default() };
             let mut tracker = StairwayTracker::new(config).unwrap();
             let mut sizes = Vec::new();
             for n in 1..=400 {
-                tracker.observe(&observation(n), &Isometry3::identity(), 0.0);
+                tracker.observe(&observation(n), &standing_back(), 0.0);
                 if n % 200 == 0 {
                     sizes.push(tracker.tracked()[0].grid().len());
                 }
@@ -672,10 +732,10 @@ mod tests {
     #[test]
     fn the_tracker_separates_two_flights_and_forgets_a_lone_detection() {
         let mut tracker = StairwayTracker::new(ModelConfig::default()).unwrap();
-        let camera = Isometry3::identity();
+        let camera = standing_back();
         let as_observation = |grid: &VoxelGrid| {
             let points: Vec<Point3<f64>> = grid.centroids().into_iter().map(|(_, p)| p).collect();
-            of_points(points)
+            seen_from(points, &camera)
         };
         let a = as_observation(&flight([0.0, 0.0], 0.0, 0.0, (0.18, 0.28, 1.0, 6), 1));
         let b = as_observation(&flight([10.0, 5.0], 1.5, 0.0, (0.2, 0.25, 0.9, 5), 2));

@@ -123,6 +123,7 @@ impl StairwayTracker {
         s.observations += 1;
         s.since_refit += 1;
         s.centroid_sum += centroid.coords;
+        s.stands.add(&Point3::from(map_from_camera.translation.vector));
         if from_above {
             s.head_sum += floor_z_m;
             s.above += 1;
@@ -152,13 +153,22 @@ impl StairwayTracker {
         &self.stairways
     }
 
-    /// The models of the stairways with enough observations, and risers no
+    /// The models of the stairways with enough observations, risers no
     /// higher than stairs have (`ModelConfig::max_riser_m`: tiers and
-    /// platforms are tracked, not reported).
+    /// platforms are tracked, not reported), and seen mostly from the side
+    /// their treads face.
+    ///
+    /// A flight's step edges show as such only from over the plane of its
+    /// nosings: from before its foot, and from its head only within the
+    /// camera's height over tan(pitch), where the line of sight is steeper
+    /// than the flight. Edges that fit a flight only with the camera under
+    /// it (shelves whose higher boards stand out further) are no stairway.
+    /// It is a majority, not every observation: a frame from farther back
+    /// that joins a flight (its balusters, its rail) stands under the plane.
     pub fn stairways(&self) -> Vec<&StairwayModel> {
         self.stairways
             .iter()
-            .filter(|s| s.observations >= self.config.min_observations)
+            .filter(|s| s.observations >= self.config.min_observations && !s.seen_from_under)
             .filter_map(|s| s.model.as_ref())
             .filter(|m| m.step_height_m <= self.config.max_riser_m)
             .collect()
@@ -193,6 +203,7 @@ impl StairwayTracker {
         if model.width_source != WidthSource::WholeEdges {
             model.seen.sides = model.seen.sides.min(1);
         }
+        s.seen_from_under = s.stands.mostly_under(&model);
         model.id = s.id;
         model.observations = s.observations;
         s.history.push(model.parameters());
@@ -242,6 +253,7 @@ impl StairwayTracker {
             keep.floor_sum += absorbed.floor_sum;
             keep.head_sum += absorbed.head_sum;
             keep.above += absorbed.above;
+            keep.stands.absorb(&absorbed.stands);
             keep.lengths.absorb(&absorbed.lengths);
             keep.extent.absorb(&absorbed.extent);
             keep.history.clear();
