@@ -22,6 +22,11 @@ fn wall_at(x: f64) -> Solid {
     Solid::from_local_range(Point3::origin(), 0.0, [x, -50.0, -50.0], [x + 0.2, 50.0, 50.0])
 }
 
+/// The ground: a slab whose top is the map's z = 0, 100 m every way.
+fn ground() -> Solid {
+    Solid::from_local_range(Point3::origin(), 0.0, [-100.0, -100.0, -1.0], [100.0, 100.0, 0.0])
+}
+
 fn render(solids: &[Solid], pose: &Isometry3<f64>) -> IdealFrame {
     let mut frame = IdealFrame::default();
     Renderer::new(solids).render(&PinholeCamera::kinect_v1(), pose, &mut frame);
@@ -41,8 +46,7 @@ fn a_wall_facing_the_camera_has_its_distance_everywhere() {
 fn the_floor_seen_level_matches_its_analytic_depth() {
     // A level camera h above the ground sees it at row v with depth h fy / (v - cy).
     let h = 0.45;
-    let ground = Solid::from_local_range(Point3::origin(), 0.0, [-100.0, -100.0, -1.0], [100.0, 100.0, 0.0]);
-    let frame = render(&[ground], &camera_along_x(h));
+    let frame = render(&[ground()], &camera_along_x(h));
     let camera = PinholeCamera::kinect_v1();
     for v in 250..480u32 {
         let expected = h * camera.fy / (f64::from(v) - camera.cy);
@@ -126,6 +130,63 @@ fn nothing_is_read_under_half_a_metre_or_past_the_range() {
     for distance in [0.3, 0.45, 5.5] {
         let image = noisy_wall(distance, 1);
         assert_eq!(image.valid_count(), 0, "wall at {distance} m gave readings");
+    }
+}
+
+#[test]
+fn random_dropouts_take_the_configured_share_of_readings() {
+    let frame = render(&[wall_at(2.0)], &camera_along_x(1.0));
+    for rate in [0.002, 0.05] {
+        let noise = NoiseConfig { dropout_rate: rate, edge_jitter_probability: 0.0, ..NoiseConfig::default() };
+        let mut lost = 0;
+        for seed in 0..4 {
+            let mut out = DepthImage::empty(640, 480);
+            noise.apply(&frame, &PinholeCamera::kinect_v1(), &mut Pcg64Mcg::seed_from_u64(seed), &mut out);
+            lost += 640 * 480 - out.valid_count();
+        }
+        let share = lost as f64 / (4.0 * 640.0 * 480.0);
+        // 4 x 307,200 Bernoulli draws: the share's standard deviation is under 2 % of the rate.
+        assert!((share / rate - 1.0).abs() < 0.1, "rate {rate}: {share:.5} of the readings lost");
+    }
+}
+
+#[test]
+fn readings_at_grazing_incidence_are_lost_as_configured() {
+    // A level camera 0.3 m over a floor sees it up to 86 deg from its normal within the 4.5 m
+    // range. Between 84 and 89 deg the chance of a loss rises linearly in the squared cosine.
+    let h = 0.3;
+    let frame = render(&[ground()], &camera_along_x(h));
+    let camera = PinholeCamera::kinect_v1();
+    let noise = NoiseConfig { dropout_rate: 0.0, edge_jitter_probability: 0.0, ..NoiseConfig::default() };
+    let (start, end) = (84f64.to_radians().cos().powi(2), 89f64.to_radians().cos().powi(2));
+    // Per band of incidence: readings in range, readings lost, and the expected chance of a loss.
+    let bands = [(80.0, 83.5), (84.5, 85.0), (85.0, 85.5)];
+    let mut counts = [(0usize, 0usize, 0f64); 3];
+    for seed in 0..8 {
+        let mut out = DepthImage::empty(640, 480);
+        noise.apply(&frame, &camera, &mut Pcg64Mcg::seed_from_u64(seed), &mut out);
+        for v in 241..480u32 {
+            for u in 0..640u32 {
+                let z = f64::from(frame.depth_m[(v * 640 + u) as usize]);
+                if !(0.6..4.4).contains(&z) {
+                    continue;
+                }
+                let ray =
+                    Vector3::new((f64::from(u) - camera.cx) / camera.fx, (f64::from(v) - camera.cy) / camera.fy, 1.0);
+                let cos2 = (ray.y / ray.norm()).powi(2);
+                let incidence = cos2.sqrt().acos().to_degrees();
+                if let Some(b) = bands.iter().position(|&(lo, hi)| (lo..hi).contains(&incidence)) {
+                    counts[b].0 += 1;
+                    counts[b].1 += usize::from(out.get(u, v).is_none());
+                    counts[b].2 += ((start - cos2) / (start - end)).clamp(0.0, 1.0);
+                }
+            }
+        }
+    }
+    for (&(lo, hi), &(n, lost, expected)) in bands.iter().zip(&counts) {
+        assert!(n > 1000, "{lo}-{hi} deg: {n} readings");
+        let (share, expected) = (lost as f64 / n as f64, expected / n as f64);
+        assert!((share - expected).abs() < 0.03, "{lo}-{hi} deg: {share:.3} lost, expected {expected:.3}");
     }
 }
 

@@ -12,7 +12,7 @@
 //! variance `sigma^2 - q^2 / 12` (q the quantisation step at z), and the
 //! output's spread matches the model.
 
-use rand::Rng;
+use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
@@ -109,87 +109,140 @@ impl NoiseConfig {
         if self.shadows {
             self.cast_shadows(camera, data, w, h);
         }
-        let grazing = [self.grazing_start_deg, self.grazing_end_deg].map(|deg| deg.to_radians().cos().powi(2) as f32);
-        // Depth of each disparity step, so quantising costs one division, not three.
-        let fb_steps = self.disparity_focal_px * self.baseline_m * self.subpixel_steps;
-        let max_step = (fb_steps / self.min_range_m.max(0.05)).ceil().min(1e6) as usize + 2;
-        let depth_of_step: Vec<f32> =
-            (0..max_step).map(|n| if n == 0 { 0.0 } else { (fb_steps / n as f64) as f32 }).collect();
+        self.drop_at_grazing_incidence(ideal, camera, rng, data);
+        self.drop_at_random(rng, data);
+        self.perturb_and_quantise(rng, data);
+    }
+
+    /// Loses readings of surfaces seen at grazing incidence: none up to
+    /// `grazing_start_deg` from the normal, then a chance rising linearly to
+    /// every one at `grazing_end_deg`.
+    fn drop_at_grazing_incidence(
+        &self,
+        ideal: &IdealFrame,
+        camera: &PinholeCamera,
+        rng: &mut impl Rng,
+        data: &mut [f32],
+    ) {
+        let [start, end] =
+            [self.grazing_start_deg, self.grazing_end_deg].map(|deg| deg.to_radians().cos().powi(2) as f32);
         let (inv_fx, inv_fy) = ((1.0 / camera.fx) as f32, (1.0 / camera.fy) as f32);
         let (cx, cy) = (camera.cx as f32, camera.cy as f32);
-        for v in 0..h {
+        let w = ideal.width as usize;
+        for (v, (row, faces)) in data.chunks_mut(w).zip(ideal.face.chunks(w)).enumerate() {
             let ray_y = (v as f32 - cy) * inv_fy;
-            for u in 0..w {
-                let k = v * w + u;
-                if data[k] <= 0.0 {
+            for (u, (z, &face)) in row.iter_mut().zip(faces).enumerate() {
+                if face == NO_FACE || *z <= 0.0 {
                     continue;
                 }
-                let cos2_incidence = match ideal.face[k] {
-                    NO_FACE => 1.0,
-                    f => {
-                        let ray = nalgebra::Vector3::new((u as f32 - cx) * inv_fx, ray_y, 1.0);
-                        ideal.normals_in_camera[f as usize].dot(&ray).powi(2) / ray.norm_squared()
-                    }
-                };
-                data[k] = self.measure(data[k], cos2_incidence, grazing, &depth_of_step, rng);
+                let ray = nalgebra::Vector3::new((u as f32 - cx) * inv_fx, ray_y, 1.0);
+                let (dot, norm2) = (ideal.normals_in_camera[face as usize].dot(&ray), ray.norm_squared());
+                // The squared cosine of the incidence is dot^2 / norm2: no division unless it grazes.
+                if dot * dot >= start * norm2 {
+                    continue;
+                }
+                let lost = (start - dot * dot / norm2) / (start - end).max(1e-9);
+                if rng.random::<f32>() < lost {
+                    *z = 0.0;
+                }
             }
         }
     }
 
-    /// One reading of a surface at depth `z` \[m\], seen at an incidence whose
-    /// squared cosine is `cos2_incidence`; `grazing` holds the squared cosines
-    /// where grazing dropouts begin and where they take every reading.
-    fn measure(
-        &self,
-        z: f32,
-        cos2_incidence: f32,
-        grazing: [f32; 2],
-        depth_of_step: &[f32],
-        rng: &mut impl Rng,
-    ) -> f32 {
-        let lost = if cos2_incidence < grazing[0] {
-            self.dropout_rate as f32 + (grazing[0] - cos2_incidence) / (grazing[0] - grazing[1]).max(1e-9)
-        } else {
-            self.dropout_rate as f32
-        };
-        if lost > 0.0 && rng.random::<f32>() < lost {
-            return 0.0;
+    /// Loses each reading with the chance `dropout_rate`, independently. The
+    /// gaps between lost pixels are drawn (geometric), not a number per pixel.
+    fn drop_at_random(&self, rng: &mut impl Rng, data: &mut [f32]) {
+        let p = self.dropout_rate;
+        if p.is_nan() || p <= 0.0 {
+            return;
         }
-        let (sigma, q) = (self.sigma_m(f64::from(z)) as f32, self.quantisation_step_m(f64::from(z)) as f32);
-        let sigma_before = (sigma * sigma - q * q / 12.0).max(0.09 * sigma * sigma).sqrt();
-        let gauss: f32 = rng.sample(StandardNormal);
-        let noisy = z + sigma_before * gauss;
+        if p >= 1.0 {
+            data.fill(0.0);
+            return;
+        }
+        let log_keep = (-p).ln_1p();
+        let n = data.len();
+        // The readings kept before the next lost one: floor(ln U / ln(1 - p)), U in (0, 1].
+        let mut gap = || ((1.0 - rng.random::<f64>()).ln() / log_keep).min(n as f64) as usize;
+        let mut k = gap();
+        while k < n {
+            data[k] = 0.0;
+            k = k.saturating_add(1 + gap());
+        }
+    }
+
+    /// Adds the axial Gaussian noise to every reading, rounds it to the
+    /// nearest disparity step and applies the range limits. The Gaussians are
+    /// drawn a block at a time, so that the arithmetic runs in SIMD lanes.
+    fn perturb_and_quantise(&self, rng: &mut impl Rng, data: &mut [f32]) {
+        /// Pixels whose Gaussians are drawn at once (16 KiB on the stack).
+        const BLOCK: usize = 4096;
+        const TWO_22: f32 = 4_194_304.0;
+        const TWO_23: f32 = 8_388_608.0;
         let fb_steps = (self.disparity_focal_px * self.baseline_m * self.subpixel_steps) as f32;
-        // Round to the nearest disparity step by truncation (positive values).
-        let step = (fb_steps / noisy.max(1e-3) + 0.5) as usize;
-        let measured = f64::from(depth_of_step.get(step).copied().unwrap_or(0.0));
-        if measured < self.min_range_m || measured > self.max_range_m {
-            0.0
-        } else {
-            measured as f32
+        let inv_fb_steps = 1.0 / fb_steps;
+        let (base, quadratic, offset) =
+            (self.sigma_base_m as f32, self.sigma_quadratic_per_m as f32, self.sigma_offset_m as f32);
+        let (min_range, max_range) = (self.min_range_m as f32, self.max_range_m as f32);
+        let mut gauss = [0f32; BLOCK];
+        // A generator of its own, seeded from the caller's, keeps its state in registers.
+        let mut draws = rand_pcg::Pcg64Mcg::from_rng(rng);
+        for block in data.chunks_mut(BLOCK) {
+            let gauss = &mut gauss[..block.len()];
+            for g in gauss.iter_mut() {
+                *g = draws.sample(StandardNormal);
+            }
+            for (z, &g) in block.iter_mut().zip(gauss.iter()) {
+                let depth = *z;
+                let sigma = base + quadratic * (depth - offset) * (depth - offset);
+                let q = depth * depth * inv_fb_steps;
+                // The model's spread includes quantisation: add what is left of it before rounding.
+                let sigma_before = (sigma * sigma - q * q * (1.0 / 12.0)).max(0.09 * sigma * sigma).sqrt();
+                let noisy = (depth + sigma_before * g).max(1e-3);
+                // The nearest disparity step: adding and taking away 2^23 rounds a value under 2^22
+                // to an integer in any SIMD lane (`round` and saturating casts do not vectorise).
+                let step = ((fb_steps / noisy).min(TWO_22) + TWO_23) - TWO_23;
+                let measured = fb_steps / step.max(1.0);
+                let keep = depth > 0.0 && step >= 1.0 && measured >= min_range && measured <= max_range;
+                *z = if keep { measured } else { 0.0 };
+            }
         }
     }
 
     /// At a depth edge, a pixel takes the depth of a random 4-neighbour.
     fn jitter_edges(&self, ideal: &IdealFrame, rng: &mut impl Rng, data: &mut [f32]) {
         let (w, h) = (ideal.width as usize, ideal.height as usize);
+        if w < 3 || h < 3 {
+            return;
+        }
         let z = &ideal.depth_m;
         let ratio = self.edge_jump_ratio as f32;
-        let probability = self.edge_jitter_probability as f32;
-        for v in 1..h.saturating_sub(1) {
-            let row = v * w;
-            for u in 1..w.saturating_sub(1) {
-                let k = row + u;
-                let here = z[k];
-                let (lo, hi) = [z[k - 1], z[k + 1], z[k - w], z[k + w]]
-                    .iter()
-                    .fold((here, here), |(lo, hi), &n| (lo.min(n), hi.max(n)));
+        // One draw a pixel at an edge: the top 30 bits against the chance, the low 2 the neighbour.
+        let threshold = (self.edge_jitter_probability.clamp(0.0, 1.0) * f64::from(1u32 << 30)) as u32;
+        let mut edge = vec![false; w - 2];
+        for v in 1..h - 1 {
+            let (up, row, down) = (&z[(v - 1) * w..v * w], &z[v * w..(v + 1) * w], &z[(v + 1) * w..(v + 2) * w]);
+            // Comparisons, not `f32::min`, so that the loop runs in SIMD lanes (depths are never NaN here).
+            let (min, max) = (|a: f32, b: f32| if a < b { a } else { b }, |a: f32, b: f32| if a > b { a } else { b });
+            for ((((e, &here), (&left, &right)), &above), &below) in edge
+                .iter_mut()
+                .zip(&row[1..w - 1])
+                .zip(row[..w - 2].iter().zip(&row[2..]))
+                .zip(&up[1..w - 1])
+                .zip(&down[1..w - 1])
+            {
+                let lo = min(min(min(here, left), min(right, above)), below);
+                let hi = max(max(max(here, left), max(right, above)), below);
                 // An edge: some neighbour differs by more than `ratio` of the larger depth.
-                if hi - lo <= ratio * hi || rng.random::<f32>() >= probability {
+                *e = hi - lo > ratio * hi;
+            }
+            for u in edge.iter().enumerate().filter(|(_, &e)| e).map(|(u, _)| u + 1) {
+                let draw = rng.random::<u32>();
+                if draw >> 2 >= threshold {
                     continue;
                 }
-                let neighbours = [k - 1, k + 1, k - w, k + w];
-                data[k] = z[neighbours[rng.random_range(0..4)]];
+                let k = v * w + u;
+                data[k] = z[[k - 1, k + 1, k - w, k + w][(draw & 3) as usize]];
             }
         }
     }
