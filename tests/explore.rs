@@ -28,8 +28,13 @@ fn spot_climbs_to_the_upper_floor_and_the_flat_policy_stays_below() {
         assert!(s.used_by.is_empty(), "{s:?}");
     }
     assert!(r.sim_time_s <= setup.max_time_s + 10.0 && r.robots[0].distance_m > 20.0, "{:?}", r.robots);
-    // Its frames were aligned to the walls it mapped, and its belief stayed near the truth.
-    assert!(r.robots[0].alignments > 0 && r.robots[0].pose_error_m < 0.5, "{:?}", r.robots);
+    // Four minutes do not finish the office: the run goes on to its limit, not boxed in by a
+    // door it drove through and then mapped narrower (the cells its body swept stay free).
+    assert!(r.sim_time_s >= setup.max_time_s, "stopped at {:.0} s: {:?}", r.sim_time_s, r.floors);
+    // Its frames were aligned to the walls it mapped, and its belief stayed near the truth:
+    // with no loop closure the error grows with the way driven; here within 1 % of it.
+    let spot = &r.robots[0];
+    assert!(spot.alignments > 0 && spot.pose_error_m < 0.01 * spot.distance_m, "{:?}", r.robots);
 
     let flat = ExploreSetup { policy: Policy::Flat, ..setup };
     let r = explore(b, &flat, &mut |_, _| {}).unwrap().report;

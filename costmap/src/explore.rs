@@ -19,7 +19,13 @@
 //! The utility of a candidate is its gain less `travel_weight` times its
 //! cost; the best one is the goal. A place the robot has gone for
 //! `give_up_after` times (it got there and the frontier stayed, or it never
-//! got there) is given up.
+//! got there) is given up. Crossing a flight is counted per flight and way
+//! (up or down), not per place: a flight's foot is where the robot stands
+//! both to look at it and to climb it, so looks there do not use up its
+//! tries to cross, and its foot's place moves as its model grows. A
+//! crossing that led nowhere (the robot had to come back) is given up.
+
+use std::collections::HashMap;
 
 use serde::{Deserialize, Serialize};
 use stairway_plugin::{CellIndex, Portal};
@@ -112,6 +118,8 @@ pub struct ExploreGoal {
 pub struct Explorer {
     config: ExploreConfig,
     tries: Vec<(Waypoint, u32)>,
+    /// Per flight and way (its id, up): the tries to cross it.
+    crossings_tried: HashMap<(usize, bool), u32>,
     inspected: Vec<usize>,
     overlooked: Vec<Waypoint>,
     claims: Vec<Waypoint>,
@@ -124,6 +132,7 @@ impl Explorer {
         Self {
             config,
             tries: Vec::new(),
+            crossings_tried: HashMap::new(),
             inspected: Vec::new(),
             overlooked: Vec::new(),
             claims: Vec::new(),
@@ -145,6 +154,10 @@ impl Explorer {
             ExploreTarget::Overlook { .. } => self.overlooked.push(goal.goal),
             _ => {}
         }
+        if let ExploreTarget::NewFloor { stairway, up } = goal.target {
+            *self.crossings_tried.entry((stairway, up)).or_default() += 1;
+            return;
+        }
         let same = self.config.same_place_m;
         match self.tries.iter_mut().find(|(w, _)| near(w, &goal.goal, same)) {
             Some((_, n)) => *n += 1,
@@ -152,12 +165,19 @@ impl Explorer {
         }
     }
 
+    /// Records that crossing `stairway` (up or down) led nowhere: the robot
+    /// found no floor to stand on beyond it and came back. It is given up.
+    pub fn led_nowhere(&mut self, stairway: usize, up: bool) {
+        let n = self.crossings_tried.entry((stairway, up)).or_default();
+        *n = (*n).max(self.config.give_up_after);
+    }
+
     /// The goals other robots of a fleet are going for now, on this robot's
     /// floors: a frontier or a drop's edge within
     /// [`ExploreConfig::claim_radius_m`] of one is taken only when nothing
     /// else is left, a frontier's gain is shared with the robots whose goals
-    /// are on its floor, and an unexplored floor's with those going for the
-    /// same crossing.
+    /// are on its floor (but for those going to cross a flight off it), and
+    /// an unexplored floor's with those going for the same crossing.
     pub fn set_claims(&mut self, claims: Vec<Waypoint>) {
         self.claims = claims;
     }
@@ -179,10 +199,15 @@ impl Explorer {
         1.0 + claims.into_iter().filter(|w| on(w)).count() as f64
     }
 
-    /// Whether the place has been given up.
+    /// Whether the place has been given up for mapping or looking.
     pub fn given_up(&self, w: &Waypoint) -> bool {
         let same = self.config.same_place_m;
         self.tries.iter().any(|(t, n)| *n >= self.config.give_up_after && near(t, w, same))
+    }
+
+    /// Whether crossing `stairway` (up or down) has been given up.
+    pub fn crossing_given_up(&self, stairway: usize, up: bool) -> bool {
+        self.crossings_tried.get(&(stairway, up)).is_some_and(|n| *n >= self.config.give_up_after)
     }
 
     /// The best goal from `from`, `None` when nothing reachable is left.
@@ -217,7 +242,9 @@ impl Explorer {
                 continue;
             }
             let length_m = f.cells as f64 * planner.resolution_m(f.floor);
-            let gain = length_m / Self::crowding(&self.claims, |w| w.floor == f.floor);
+            // A robot going to cross a flight off this floor does not map it.
+            let mapping_here = |w: &Waypoint| w.floor == f.floor && !self.crossings.contains(w);
+            let gain = length_m / Self::crowding(&self.claims, mapping_here);
             consider(gain - c.travel_weight * cost, node, ExploreTarget::Frontier { length_m }, f.centroid_m);
         }
         if planner.robot().may_descend {
@@ -232,7 +259,7 @@ impl Explorer {
                 (None, Some(_)) if slot.descent.ok => head.zip(slot.descent.cost).map(|(n, c)| (n, false, c)),
                 _ => None,
             };
-            if let Some((node, up, cross)) = crossing.filter(|(n, ..)| !self.given_up(&planner.waypoint_of(*n))) {
+            if let Some((node, up, cross)) = crossing.filter(|(_, up, _)| !self.crossing_given_up(p.stairway, *up)) {
                 let far = if up { p.top_m } else { p.bottom_m };
                 let target = ExploreTarget::NewFloor { stairway: p.stairway, up };
                 // Another robot going for this crossing will explore the floor beyond.

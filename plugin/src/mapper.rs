@@ -20,7 +20,7 @@ use crate::depth::DepthImage;
 use crate::detect::{DetectError, DetectorConfig, EdgeObservation, StairEdgeDetector};
 use crate::map::octree::{bands, keep_supported_floor};
 use crate::map::{
-    CellIndex, ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
+    ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
 };
 use crate::model::{ModelConfig, ModelConfigError, StairwayModel, StairwayTracker, TrackerState};
 use octomap_sys::OccupancyTree;
@@ -363,24 +363,11 @@ impl StairwayMapper {
         let (merge, z) = (self.config.schedule.floor_merge_m, grid.elevation_m);
         for p in self.stood_m.iter().filter(|p| (p[2] - z).abs() < merge) {
             let r = self.config.schedule.stood_radius_m.max(p[3]);
-            let reach = (r / g.resolution_m).ceil() as isize;
-            let Some(c) = g.cell_of([p[0], p[1]]) else {
-                continue;
-            };
-            for dr in -reach..=reach {
-                for dc in -reach..=reach {
-                    let (col, row) = (c.col as isize + dc, c.row as isize + dr);
-                    if col < 0 || row < 0 || col as usize >= g.cols || row as usize >= g.rows {
-                        continue;
-                    }
-                    let cell = CellIndex { col: col as usize, row: row as usize };
-                    let [x, y] = g.center_of(cell);
-                    let d = (x - p[0]).hypot(y - p[1]);
-                    let stood = d <= self.config.schedule.stood_radius_m;
-                    let hidden = d <= p[3] && floor_unseen[g.index(cell)];
-                    if (stood || hidden) && grid.get(cell) == Occupancy::Unknown {
-                        grid.set(cell, Occupancy::Free);
-                    }
+            for (cell, d) in g.cells_within([p[0], p[1]], r) {
+                let stood = d <= self.config.schedule.stood_radius_m;
+                let hidden = d <= p[3] && floor_unseen[g.index(cell)];
+                if (stood || hidden) && grid.get(cell) == Occupancy::Unknown {
+                    grid.set(cell, Occupancy::Free);
                 }
             }
         }

@@ -1,11 +1,12 @@
 //! Driving a plan: pure pursuit on the floor, in the frame the robot
 //! believes, and the ride up or down a stairway's true flight.
 
-use stairway_costmap::{FloorPlanner, Plan};
+use stairway_costmap::{FloorPlanner, Plan, Waypoint};
 use stairway_plugin::angle::{gap, wrap};
 use stairway_plugin::Portal;
 use stairway_sim::building::StairTruth;
 
+use super::share::SAME_FLOOR_M;
 use super::Driver;
 
 /// The robot steers for the first point of its path at least this far ahead \[m\].
@@ -74,6 +75,17 @@ impl Driver<'_> {
         false
     }
 
+    /// Whether the robot, stopped by the true world, stands at the end of a
+    /// flight that is its goal (`goal`, on the floor at `floor_z`): the
+    /// planner puts a flight's end at its first riser or at its head's edge,
+    /// and the true body, kept clear of every solid, stops against that
+    /// step. Within half its length of the end, its front is there.
+    pub(super) fn stopped_at_flight_end(&self, goal: Waypoint, floor_z: f64) -> bool {
+        let o = self.pose();
+        let reach = (0.5 * self.setup.robot.length_m).max(ARRIVED_M);
+        self.stuck && (o.z - floor_z).abs() < SAME_FLOOR_M && (goal.xy_m[0] - o.x).hypot(goal.xy_m[1] - o.y) <= reach
+    }
+
     /// One control step towards `xy`: turn, and drive while roughly facing it.
     fn drive_towards(&mut self, xy: [f64; 2]) {
         let dt = 1.0 / self.setup.frame_rate_hz;
@@ -128,6 +140,13 @@ impl Driver<'_> {
             .min_by(|a, b| near(a).total_cmp(&near(b)))
             .cloned()
         else {
+            let up_down = if up { "up" } else { "down" };
+            tracing::debug!(
+                "no true flight {up_down} under stairway {} from ({:.2}, {:.2})",
+                portal.stairway,
+                t.x,
+                t.y
+            );
             return false;
         };
         let (from, to) = if up { (flight.bottom_m, flight.top_m) } else { (flight.top_m, flight.bottom_m) };

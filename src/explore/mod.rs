@@ -17,6 +17,7 @@ pub mod fleet;
 #[cfg(not(feature = "zenoh"))]
 #[path = "no_fleet.rs"]
 pub mod fleet;
+mod footprint;
 mod report;
 pub mod share;
 mod world;
@@ -170,6 +171,8 @@ struct Driver<'a> {
     first_visit_s: Vec<Option<f64>>,
     last_visit_s: Vec<Option<f64>>,
     stuck: bool,
+    /// Where its body has stood on a floor, cleared on its maps.
+    swept: footprint::Swept,
     /// The running correction of the odometry (`map_from_odom`), from the alignments.
     correction: Isometry3<f64>,
     /// The walls of the floor the robot was on at the last plan, and that floor's level.
@@ -225,6 +228,7 @@ fn run_one(
         first_visit_s: vec![None; building.floors.len()],
         last_visit_s: vec![None; building.floors.len()],
         stuck: false,
+        swept: footprint::Swept::new(setup.robot.inscribed_radius_m()),
         correction: Isometry3::identity(),
         walls: None,
         frames: 0,
@@ -282,6 +286,10 @@ impl Driver<'_> {
     fn step(&mut self, forward_m: f64, turn_rad: f64, rise_m: f64, pitch_rad: f64) {
         let dt = 1.0 / self.setup.frame_rate_hz;
         self.robot.step(forward_m, turn_rad, rise_m, pitch_rad, dt);
+        if rise_m == 0.0 {
+            let o = self.pose();
+            self.swept.stand([o.x, o.y, o.z]);
+        }
         if let Some(f) = &mut self.fleet {
             f.reached(self.robot.time_s());
         }
@@ -366,7 +374,10 @@ impl Driver<'_> {
                     // Off a flight onto a landing its maps hold no floor to stand on (a locked
                     // door at the top, say): back down (or up) the way it came, once.
                     match came_by.take() {
-                        Some((portal, up)) if self.ride(&portal, !up) => continue,
+                        Some((portal, up)) if self.ride(&portal, !up) => {
+                            explorer.led_nowhere(portal.stairway, up);
+                            continue;
+                        }
                         _ => break,
                     }
                 }
@@ -374,13 +385,27 @@ impl Driver<'_> {
                 self.turn_by(std::f64::consts::TAU);
                 continue;
             };
+            tracing::debug!(
+                "{} at {:.1} s: {:?} at {:?} on floor {}, utility {:.1}",
+                self.robot_id,
+                self.robot.time_s(),
+                goal.target,
+                goal.goal.xy_m.map(|v| (v * 10.0).round() / 10.0),
+                goal.goal.floor,
+                goal.utility
+            );
             self.aim(goal.goal);
+            let floor_z = planner.grid(goal.goal.floor).map_or(self.pose().z, |g| g.elevation_m);
             if let Some(f) = &self.fleet {
-                let z = planner.grid(goal.goal.floor).map_or(self.pose().z, |g| g.elevation_m);
                 let crossing = matches!(goal.target, ExploreTarget::NewFloor { .. });
-                f.claim(Some([goal.goal.xy_m[0], goal.goal.xy_m[1], z]), crossing, self.robot.time_s());
+                f.claim(Some([goal.goal.xy_m[0], goal.goal.xy_m[1], floor_z]), crossing, self.robot.time_s());
             }
-            let reached = self.follow(&goal.plan, &mut planner);
+            let mut reached = self.follow(&goal.plan, &mut planner);
+            if matches!(goal.target, ExploreTarget::NewFloor { .. } | ExploreTarget::Inspect { .. })
+                && self.stopped_at_flight_end(goal.goal, floor_z)
+            {
+                (reached, self.stuck) = (true, false);
+            }
             if reached {
                 if let ExploreTarget::NewFloor { stairway, up } = goal.target {
                     // At the foot (or the head): the floor beyond is the goal.
@@ -395,6 +420,12 @@ impl Driver<'_> {
                 }
             }
             if reached || self.stuck {
+                tracing::debug!(
+                    "{} at {:.1} s: reached {reached}, stuck {}",
+                    self.robot_id,
+                    self.robot.time_s(),
+                    self.stuck
+                );
                 explorer.tried(&goal);
             }
         }
@@ -457,7 +488,9 @@ impl Driver<'_> {
         if let (Some(config), Some(grid)) = (&self.setup.align, own.get(floor)) {
             self.walls = Some((grid.elevation_m, WallField::new(grid, config.sigma_m)));
         }
-        let grids = shared.unwrap_or(own);
+        // The walls it aligns to are its maps as made; it plans on them with its footprint cleared.
+        let mut grids = shared.unwrap_or(own);
+        self.swept.clear(&mut grids);
         if let Some(f) = &self.fleet {
             if self.setup.policy != Policy::Flat {
                 share::anchor(&mut portals, &grids);

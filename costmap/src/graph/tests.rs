@@ -355,9 +355,50 @@ fn a_robot_whose_floor_another_robot_explores_turns_sooner_to_a_floor_no_one_doe
     explorer.set_crossings(foot.clone());
     let beyond = explorer.next(&mut planner, from).unwrap().expect("a goal");
     assert!(matches!(beyond.target, ExploreTarget::Frontier { .. }), "the frontier: {beyond:?}");
+    // Which it has to itself: a robot leaving the floor maps none of it.
+    assert!((beyond.utility - alone.utility).abs() < 1e-9, "{beyond:?} against {alone:?}");
     // A robot that only stands at the foot (to look at the flight it may not climb) takes
     // nothing of the floor beyond: this one climbs.
     explorer.set_crossings(Vec::new());
     let climb = explorer.next(&mut planner, from).unwrap().expect("a goal");
     assert!(matches!(climb.target, ExploreTarget::NewFloor { up: true, .. }), "the new floor: {climb:?}");
+}
+
+#[test]
+fn looks_at_a_flight_from_its_foot_do_not_use_up_the_tries_to_climb_it() {
+    use crate::explore::{ExploreConfig, ExploreGoal, ExploreTarget, Explorer};
+    // A fully known 20 x 5 m floor and a flight from it to a floor no one has mapped, its
+    // head not seen: a look at it and the climb both go to its foot.
+    let mut up = portal(0, 1, [18.0, 1.0], [18.0, 4.0], 0.15);
+    up.top_floor = None;
+    up.seen.head = false;
+    let up_id = up.stairway;
+    let grids = vec![floor(40, 10, 0.0, vec![Occupancy::Free; 400])];
+    let mut planner = FloorPlanner::new(grids, vec![up], robot(0.2, false), VerdictConfig::default()).unwrap();
+    let from = Waypoint { floor: 0, xy_m: [14.0, 1.0] };
+    let config = ExploreConfig { new_floor_gain_m: 5.0, ..ExploreConfig::default() };
+    let mut explorer = Explorer::new(config.clone());
+    let look = explorer.next(&mut planner, from).unwrap().expect("a goal");
+    assert!(matches!(look.target, ExploreTarget::Inspect { .. }), "first a look: {look:?}");
+    // The look was tried as often as gives a place up (the robot stopped short, say).
+    for _ in 0..config.give_up_after {
+        explorer.tried(&look);
+    }
+    assert!(explorer.given_up(&look.goal) && !explorer.crossing_given_up(up_id, true));
+    let climb = explorer.next(&mut planner, from).unwrap().expect("the climb is still offered");
+    assert!(matches!(climb.target, ExploreTarget::NewFloor { up: true, .. }), "{climb:?}");
+    assert!((climb.goal.xy_m[0] - look.goal.xy_m[0]).hypot(climb.goal.xy_m[1] - look.goal.xy_m[1]) < 0.75);
+    // Tries to cross it give the crossing up, wherever its foot was then, and then nothing
+    // is left.
+    for k in 0..config.give_up_after {
+        let moved = Waypoint { floor: 0, xy_m: [climb.goal.xy_m[0] + k as f64, climb.goal.xy_m[1]] };
+        explorer.tried(&ExploreGoal { goal: moved, ..climb.clone() });
+    }
+    assert!(explorer.crossing_given_up(up_id, true) && !explorer.crossing_given_up(up_id, false));
+    assert_eq!(explorer.next(&mut planner, from).unwrap(), None);
+    // A crossing that led nowhere is given up at once.
+    let mut explorer = Explorer::new(config);
+    explorer.led_nowhere(up_id, true);
+    let goal = explorer.next(&mut planner, from).unwrap().expect("a look");
+    assert!(matches!(goal.target, ExploreTarget::Inspect { .. }), "{goal:?}");
 }

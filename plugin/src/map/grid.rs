@@ -94,6 +94,25 @@ impl GridGeometry {
     pub fn cell_at(&self, index: usize) -> CellIndex {
         CellIndex { col: index % self.cols, row: index / self.cols }
     }
+
+    /// The cells whose centres lie within `radius_m` of `xy_m`, each with
+    /// that distance \[m\]; none when `xy_m` is outside the grid.
+    pub fn cells_within(&self, xy_m: [f64; 2], radius_m: f64) -> impl Iterator<Item = (CellIndex, f64)> {
+        let g = *self;
+        let reach = (radius_m / g.resolution_m).ceil() as isize;
+        let centre = g.cell_of(xy_m);
+        let square = centre.into_iter().flat_map(move |c| {
+            (-reach..=reach)
+                .flat_map(move |dr| (-reach..=reach).map(move |dc| (c.col as isize + dc, c.row as isize + dr)))
+        });
+        square.filter_map(move |(col, row)| {
+            let inside = col >= 0 && row >= 0 && (col as usize) < g.cols && (row as usize) < g.rows;
+            let cell = CellIndex { col: col as usize, row: row as usize };
+            let [x, y] = g.center_of(cell);
+            let d = (x - xy_m[0]).hypot(y - xy_m[1]);
+            (inside && d <= radius_m).then_some((cell, d))
+        })
+    }
 }
 
 /// What a cell of a floor holds.
@@ -232,6 +251,30 @@ impl OccupancyGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cells_within_a_radius_are_those_whose_centres_lie_in_it_and_in_the_grid() {
+        let g = GridGeometry { origin_m: [0.0, 0.0], resolution_m: 0.05, cols: 30, rows: 20 };
+        for (xy, r) in [([0.72, 0.51], 0.2), ([0.01, 0.02], 0.33), ([1.48, 0.97], 0.1), ([0.5, 0.5], 0.0)] {
+            let got: Vec<(CellIndex, f64)> = g.cells_within(xy, r).collect();
+            let mut want: Vec<CellIndex> = (0..g.len())
+                .map(|i| g.cell_at(i))
+                .filter(|&c| {
+                    let [x, y] = g.center_of(c);
+                    (x - xy[0]).hypot(y - xy[1]) <= r
+                })
+                .collect();
+            let mut cells: Vec<CellIndex> = got.iter().map(|c| c.0).collect();
+            cells.sort();
+            want.sort();
+            assert_eq!(cells, want, "{xy:?}, {r} m");
+            for (c, d) in got {
+                let [x, y] = g.center_of(c);
+                assert!((d - (x - xy[0]).hypot(y - xy[1])).abs() < 1e-12);
+            }
+        }
+        assert_eq!(g.cells_within([-0.1, 0.5], 1.0).count(), 0, "a centre outside the grid gives none");
+    }
 
     #[test]
     fn a_grid_filled_from_another_keeps_its_own_cells_and_takes_theirs_where_it_knows_nothing() {
