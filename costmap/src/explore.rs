@@ -290,7 +290,7 @@ impl Explorer {
             if planner.portals().iter().any(|s| beside_flight(&s.portal, edge.centroid_m)) {
                 continue;
             }
-            let Some((cost, node)) = planner.cheapest_cell(&edge, costs).filter(|r| r.0.is_finite()) else {
+            let Some((cost, node)) = planner.cell_over(&edge, costs) else {
                 continue;
             };
             let at = planner.waypoint_of(node);

@@ -129,6 +129,25 @@ impl FloorPlanner {
         f.indices.iter().map(|&i| (costs[offset + i], offset + i)).min_by(|a, b| a.0.total_cmp(&b.0))
     }
 
+    /// The cell from which the robot looks over the drop edge `f`, with its
+    /// cost by `costs` and its graph node: the nearest to the edge that it
+    /// can reach, the cheapest of those. The edge's own cells lie beside the
+    /// drop, which is a cliff to a robot that cannot step down it and so,
+    /// inflated, impassable within the robot's inscribed radius: the cell is
+    /// sought out to that radius and two cells more.
+    pub(crate) fn cell_over(&self, f: &Frontier, costs: &[f64]) -> Option<(f64, usize)> {
+        let g = self.grid(f.floor)?.geometry;
+        let reach_m = self.robot().inscribed_radius_m() + 2.0 * g.resolution_m;
+        let offset = self.floor_offset(f.floor);
+        let candidates = f.indices.iter().flat_map(|&i| g.cells_within(g.center_of(g.cell_at(i)), reach_m));
+        // (cells from the edge, cost, node): the nearest ring first, then the cheapest in it.
+        let best = candidates
+            .map(|(c, d)| ((d / g.resolution_m).round() as usize, costs[offset + g.index(c)], offset + g.index(c)))
+            .filter(|(_, cost, _)| cost.is_finite())
+            .min_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        best.map(|(_, cost, node)| (cost, node))
+    }
+
     /// Every floor's frontiers with at least `min_cells` cells.
     pub fn frontiers(&self, min_cells: usize) -> Vec<Frontier> {
         (0..self.floor_count()).filter_map(|f| self.grid(f).map(|g| frontiers(g, f, min_cells))).flatten().collect()

@@ -107,6 +107,23 @@ impl Driver<'_> {
         self.step(forward, turn, 0.0, 0.0);
     }
 
+    /// Drives straight back `distance_m` (nothing when it is not positive),
+    /// as far as the true world's free space lets it, frames running.
+    pub(super) fn back_off(&mut self, distance_m: f64) {
+        let stride = self.setup.robot.speed_m_s / self.setup.frame_rate_hz;
+        let mut left = distance_m;
+        while left > 1e-3 {
+            let t = self.robot.truth();
+            let back = stride.min(left);
+            let next = [t.x - back * t.yaw.cos(), t.y - back * t.yaw.sin()];
+            if !self.world.floor_at(t.z).is_some_and(|f| self.world.free(f, next)) {
+                return;
+            }
+            self.step(-back, 0.0, 0.0, 0.0);
+            left -= back;
+        }
+    }
+
     /// Walks on, off the last step, until its body clears the flight's
     /// riser (the true world's free space keeps its radius off every solid),
     /// at most [`STEP_OFF_M`]: a robot at a flight's very foot or head stands

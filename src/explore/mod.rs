@@ -338,16 +338,49 @@ impl Driver<'_> {
         self.turn_by(wrap(want - o.yaw));
     }
 
-    /// Looks down over a drop towards `xy`: faces it, pitches its body
-    /// [`LOOK_DOWN_DEG`] nose down, sweeps [`LOOK_DOWN_SWEEP_DEG`] either
-    /// way, and stands level again, frames running.
-    fn look_down(&mut self, xy: [f64; 2]) {
+    /// Looks down over the lip at `lip` towards `xy`: faces it, backs off
+    /// until its camera stands [`Driver::look_down_standoff_m`] from the lip
+    /// (the lip in view), pitches its body [`LOOK_DOWN_DEG`] nose down,
+    /// sweeps [`LOOK_DOWN_SWEEP_DEG`] either way, and stands level again,
+    /// frames running.
+    fn look_down(&mut self, xy: [f64; 2], lip: [f64; 2]) {
         self.look_at(xy);
+        let o = self.pose();
+        let camera_to_lip = (lip[0] - o.x).hypot(lip[1] - o.y) - mount_of(&self.setup.robot).forward_m;
+        self.back_off(self.look_down_standoff_m() - camera_to_lip);
         let sweep = LOOK_DOWN_SWEEP_DEG.to_radians();
         for turn in [sweep, -2.0 * sweep, sweep] {
             self.turn_pitched(turn, -LOOK_DOWN_DEG.to_radians());
         }
         self.step(0.0, 0.0, 0.0, 0.0);
+    }
+
+    /// How far ahead of its camera the lowest image row of a robot looking
+    /// down meets the floor, and a margin \[m\]: a lip nearer than that is
+    /// under the view. (Nearer than its height over tan(pitch) of a flight's
+    /// head, the camera sees past the head: 0.64 m for a camera 0.45 m up
+    /// and a 35 deg flight; this is 0.45 m.)
+    fn look_down_standoff_m(&self) -> f64 {
+        const MARGIN_M: f64 = 0.1;
+        let mount = mount_of(&self.setup.robot);
+        let half_fov = (self.camera.cy / self.camera.fy).atan();
+        let lowest = LOOK_DOWN_DEG.to_radians() + mount.tilt_deg.to_radians() + half_fov;
+        mount.height_m / lowest.tan() + MARGIN_M
+    }
+
+    /// Where the robot at `goal` looks down, not level, and the lip it looks
+    /// over: a drop's edge (its middle), or the head of a flight it stands
+    /// at, whose treads a level camera does not see.
+    fn lip_below(goal: &ExploreGoal, planner: &FloorPlanner) -> Option<[f64; 2]> {
+        match goal.target {
+            ExploreTarget::Overlook { .. } => Some(goal.look_at_m),
+            ExploreTarget::Inspect { stairway } => planner
+                .portals()
+                .iter()
+                .find(|s| s.portal.stairway == stairway && s.portal.top_floor == Some(goal.goal.floor))
+                .map(|s| [s.portal.top_m[0], s.portal.top_m[1]]),
+            _ => None,
+        }
     }
 
     /// The explorer's run (or the flat one's): a goal on the maps made so
@@ -413,8 +446,8 @@ impl Driver<'_> {
                         planner.portals().iter().find(|s| s.portal.stairway == stairway).map(|s| s.portal.clone());
                     self.stuck = !portal.as_ref().is_some_and(|p| self.ride(p, up));
                     came_by = portal.filter(|_| !self.stuck).map(|p| (p, up));
-                } else if let ExploreTarget::Overlook { .. } = goal.target {
-                    self.look_down(goal.look_at_m);
+                } else if let Some(lip) = Self::lip_below(&goal, &planner) {
+                    self.look_down(goal.look_at_m, lip);
                 } else {
                     self.look_at(goal.look_at_m);
                 }

@@ -297,6 +297,27 @@ fn an_unseen_lip_between_the_floor_and_a_drop_still_makes_its_edge() {
 }
 
 #[test]
+fn a_drop_too_deep_to_step_down_is_looked_over_from_where_the_body_clears_it() {
+    use crate::explore::{ExploreConfig, ExploreTarget, Explorer};
+    // A known 6 x 3 m floor in 5 cm cells whose last metre falls away 51 cm (a doorway over
+    // three steps down), for a Spot-sized body (inscribed radius 0.25 m, steps up to 0.30 m).
+    // The drop is a cliff to it: every cell beside the drop is impassable to its centre, so
+    // the goal is the cheapest cell within reach of the edge that it may stand on.
+    let geometry = GridGeometry { origin_m: [0.0, 0.0], resolution_m: 0.05, cols: 120, rows: 60 };
+    let cells =
+        (0..geometry.len()).map(|i| if i % 120 >= 100 { Occupancy::Drop(51) } else { Occupancy::Free }).collect();
+    let grid = OccupancyGrid { geometry, elevation_m: 0.0, cells };
+    let spot = RobotProfile { length_m: 1.1, width_m: 0.5, ..robot(0.3, true) };
+    let mut planner = FloorPlanner::new(vec![grid], vec![], spot, VerdictConfig::default()).unwrap();
+    let from = Waypoint { floor: 0, xy_m: [1.0, 1.5] };
+    let goal = Explorer::new(ExploreConfig::default()).next(&mut planner, from).unwrap().expect("a look over the edge");
+    assert!(matches!(goal.target, ExploreTarget::Overlook { .. }) && goal.plan.reachable, "{goal:?}");
+    // The edge's cells are centred at x 4.975 m; the drop starts at 5.0.
+    let short_m = 5.0 - goal.goal.xy_m[0];
+    assert!((0.25..=0.25 + 0.1 + 0.025).contains(&short_m), "{short_m:.3} m short of the drop: {goal:?}");
+}
+
+#[test]
 fn a_goal_another_robot_has_claimed_is_left_to_it_while_another_is_left() {
     use crate::explore::{ExploreConfig, ExploreTarget, Explorer};
     // A 10 x 5 m floor known but for its first and last columns: two frontiers, at its
