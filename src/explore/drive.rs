@@ -96,15 +96,21 @@ impl Driver<'_> {
         let distance = (xy[0] - o.x).hypot(xy[1] - o.y);
         let forward =
             if error.abs() < DRIVE_WHILE_OFF_RAD { (self.setup.robot.speed_m_s * dt).min(distance) } else { 0.0 };
-        let t = self.robot.truth();
-        let yaw = t.yaw + turn;
-        let next = [t.x + forward * yaw.cos(), t.y + forward * yaw.sin()];
-        let floor = self.world.floor_at(t.z);
-        if forward > 0.0 && !floor.is_some_and(|f| self.world.free(f, next)) {
+        if forward > 0.0 && !self.free_after(forward, turn) {
             self.stuck = true;
             return;
         }
         self.step(forward, turn, 0.0, 0.0);
+    }
+
+    /// Whether the true body, turned by `turn_rad` and moved `forward_m`
+    /// along its heading (back when negative), stands in the true world's
+    /// free space on its floor.
+    fn free_after(&self, forward_m: f64, turn_rad: f64) -> bool {
+        let t = self.robot.truth();
+        let yaw = t.yaw + turn_rad;
+        let next = [t.x + forward_m * yaw.cos(), t.y + forward_m * yaw.sin()];
+        self.world.floor_at(t.z).is_some_and(|f| self.world.free(f, next))
     }
 
     /// Drives straight back `distance_m` (nothing when it is not positive),
@@ -113,10 +119,8 @@ impl Driver<'_> {
         let stride = self.setup.robot.speed_m_s / self.setup.frame_rate_hz;
         let mut left = distance_m;
         while left > 1e-3 {
-            let t = self.robot.truth();
             let back = stride.min(left);
-            let next = [t.x - back * t.yaw.cos(), t.y - back * t.yaw.sin()];
-            if !self.world.floor_at(t.z).is_some_and(|f| self.world.free(f, next)) {
+            if !self.free_after(-back, 0.0) {
                 return;
             }
             self.step(-back, 0.0, 0.0, 0.0);

@@ -339,15 +339,14 @@ impl Driver<'_> {
     }
 
     /// Looks down over the lip at `lip` towards `xy`: faces it, backs off
-    /// until its camera stands [`Driver::look_down_standoff_m`] from the lip
-    /// (the lip in view), pitches its body [`LOOK_DOWN_DEG`] nose down,
+    /// until it stands [`Driver::look_down_standoff_m`] from the lip (the
+    /// lip in view), pitches its body [`LOOK_DOWN_DEG`] nose down,
     /// sweeps [`LOOK_DOWN_SWEEP_DEG`] either way, and stands level again,
     /// frames running.
     fn look_down(&mut self, xy: [f64; 2], lip: [f64; 2]) {
         self.look_at(xy);
         let o = self.pose();
-        let camera_to_lip = (lip[0] - o.x).hypot(lip[1] - o.y) - mount_of(&self.setup.robot).forward_m;
-        self.back_off(self.look_down_standoff_m() - camera_to_lip);
+        self.back_off(self.look_down_standoff_m() - (lip[0] - o.x).hypot(lip[1] - o.y));
         let sweep = LOOK_DOWN_SWEEP_DEG.to_radians();
         for turn in [sweep, -2.0 * sweep, sweep] {
             self.turn_pitched(turn, -LOOK_DOWN_DEG.to_radians());
@@ -355,17 +354,18 @@ impl Driver<'_> {
         self.step(0.0, 0.0, 0.0, 0.0);
     }
 
-    /// How far ahead of its camera the lowest image row of a robot looking
-    /// down meets the floor, and a margin \[m\]: a lip nearer than that is
-    /// under the view. (Nearer than its height over tan(pitch) of a flight's
-    /// head, the camera sees past the head: 0.64 m for a camera 0.45 m up
-    /// and a 35 deg flight; this is 0.45 m.)
+    /// How far from a lip a robot looking down stands \[m\]: its camera, a
+    /// margin behind where the lowest image row meets the floor, so that the
+    /// lip is in view, plus the camera's offset ahead of the body. (Nearer
+    /// than its height over tan(pitch) of a flight's head, the camera sees
+    /// past the head: 0.64 m for a camera 0.45 m up and a 35 deg flight; the
+    /// camera's standoff is 0.45 m.)
     fn look_down_standoff_m(&self) -> f64 {
         const MARGIN_M: f64 = 0.1;
         let mount = mount_of(&self.setup.robot);
         let half_fov = (self.camera.cy / self.camera.fy).atan();
         let lowest = LOOK_DOWN_DEG.to_radians() + mount.tilt_deg.to_radians() + half_fov;
-        mount.height_m / lowest.tan() + MARGIN_M
+        mount.height_m / lowest.tan() + MARGIN_M + mount.forward_m
     }
 
     /// Where the robot at `goal` looks down, not level, and the lip it looks
