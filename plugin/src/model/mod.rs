@@ -28,7 +28,7 @@ use crate::detect::EdgeObservation;
 pub use extent::EdgeLengths;
 use extent::Extent;
 pub use fit::{fit_model, register_to_lattice, Floors};
-use stands::CameraStands;
+use stands::{CameraStands, FloorTally};
 pub use tracker::{StairwayTracker, TrackerState};
 use voxel::VoxelGrid;
 
@@ -426,6 +426,12 @@ pub struct Stairway {
     /// Observations made from above the flight (the robot at its head).
     #[serde(default)]
     above: usize,
+    /// The floors the robot stood on for the observations from below, and from above
+    /// (empty in a state stored before they were kept: the sums above stand in).
+    #[serde(default)]
+    feet: FloorTally,
+    #[serde(default)]
+    heads: FloorTally,
     /// Where the camera stood for the observations.
     #[serde(default)]
     stands: CameraStands,
@@ -451,6 +457,8 @@ impl Stairway {
             floor_sum: 0.0,
             head_sum: 0.0,
             above: 0,
+            feet: FloorTally::default(),
+            heads: FloorTally::default(),
             stands: CameraStands::default(),
             seen_from_under: false,
             model: None,
@@ -494,15 +502,17 @@ impl Stairway {
     }
 
     /// The floor the robot stood on for its observations from below (at the
-    /// foot) and from above (at the head), each the mean over them. Both on
+    /// foot) and from above (at the head), each the one nearest the flight
+    /// that a share of them were made from ([`FloorTally::nearest_floor`]). Both on
     /// one floor (less than `min_rise_m` apart) cannot be: a flight's head
     /// stands a riser or more above its foot, so the fewer observations, one
     /// stray detection at the robot's floor height, taken for the other end,
     /// are not counted as having seen an end.
     fn vantages(&self, min_rise_m: f64) -> (Option<f64>, Option<f64>) {
         let below = self.observations.saturating_sub(self.above);
-        let foot = (below > 0).then(|| self.floor_sum / below as f64);
-        let head = (self.above > 0).then(|| self.head_sum / self.above as f64);
+        let mean = |sum: f64, n: usize| (n > 0).then(|| sum / n as f64);
+        let foot = self.feet.nearest_floor(true).or_else(|| mean(self.floor_sum, below));
+        let head = self.heads.nearest_floor(false).or_else(|| mean(self.head_sum, self.above));
         match (foot, head) {
             (Some(f), Some(h)) if h - f < min_rise_m => {
                 if self.above > below {
@@ -727,6 +737,37 @@ mod tests {
         assert!((pruned[1] as f64) < 1.05 * pruned[0] as f64, "with pruning the aggregate levels off: {pruned:?}");
         let (h, d) = model.expect("a model");
         assert!((h - 0.18).abs() < 0.005 && (d - 0.28).abs() < 0.005, "h {h} d {d}");
+    }
+
+    #[test]
+    fn a_refit_on_two_edges_off_the_lattice_keeps_the_lattice_fit() {
+        // Six edges seen ten times, then only the first and the third, while the aggregate
+        // forgets the others (pruned after one batch per point they hold): their difference is
+        // two steps deep and high, off the lattice.
+        let config = ModelConfig { prune_after_observations: 1, ..ModelConfig::default() };
+        let mut tracker = StairwayTracker::new(config.clone()).unwrap();
+        let camera = standing_back();
+        let edges = |n: usize, seed: u64, skip_second: bool| {
+            let grid = flight([0.0, 0.0], 0.0, 0.0, (0.18, 0.28, 1.0, n), seed);
+            let points = grid.centroids().into_iter().map(|(_, p)| p);
+            seen_from(points.filter(|p| !skip_second || (p.z - 0.36).abs() > 0.05).collect(), &camera)
+        };
+        for k in 0..10 {
+            tracker.observe(&edges(6, k, false), &camera, 0.0);
+        }
+        let lattice = tracker.stairways()[0].clone();
+        assert_eq!((lattice.estimate, lattice.step_count), (StepEstimate::Lattice, 6));
+        for k in 0..300 {
+            tracker.observe(&edges(3, 100 + k, true), &camera, 0.0);
+        }
+        tracker.refit_all();
+        let s = &tracker.tracked()[0];
+        let alone = fit::fit_model(&s.grid, s.floors(config.min_edge_height_m), &config, 0).expect("two edges");
+        assert_eq!(alone.estimate, StepEstimate::Differences, "the aggregate holds two edges");
+        assert!((alone.step_depth_m - 0.56).abs() < 0.02, "two steps apart: {}", alone.step_depth_m);
+        let kept = tracker.stairways()[0];
+        assert_eq!((kept.estimate, kept.step_count, kept.observations), (StepEstimate::Lattice, 6, 310));
+        assert!((kept.step_height_m - 0.18).abs() < 0.005 && kept.std_error.step_height_m.is_finite());
     }
 
     #[test]

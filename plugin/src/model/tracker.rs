@@ -126,9 +126,11 @@ impl StairwayTracker {
         s.stands.add(&Point3::from(map_from_camera.translation.vector));
         if from_above {
             s.head_sum += floor_z_m;
+            s.heads.add(floor_z_m);
             s.above += 1;
         } else {
             s.floor_sum += floor_z_m;
+            s.feet.add(floor_z_m);
         }
         let id = s.id;
         if s.since_refit >= self.config.refit_every {
@@ -183,6 +185,20 @@ impl StairwayTracker {
         }
         let fitted = fit_model(&s.grid, s.floors(config.min_edge_height_m), &config, s.id as u64);
         let Some(mut model) = fitted else { return };
+        // A refit that holds too few edges for a lattice (two, whose difference has no error
+        // estimate) and is off the lattice fit before it by more than the quarter step by which
+        // the lattice drops an edge does not replace it: its two edges are not neighbours (one
+        // between them pruned, or hidden from a camera riding the flight).
+        let off_lattice = |m: &StairwayModel| {
+            (model.step_height_m - m.step_height_m).abs() > m.step_height_m / 4.0
+                || (model.step_depth_m - m.step_depth_m).abs() > m.step_depth_m / 4.0
+        };
+        if let Some(kept) = s.model.as_mut().filter(|m| {
+            m.estimate == StepEstimate::Lattice && model.estimate == StepEstimate::Differences && off_lattice(m)
+        }) {
+            kept.observations = s.observations;
+            return;
+        }
         model.seen = s.extent.seen(&model);
         model.seen_from = s.seen_from(config.min_edge_height_m);
         let whole = (model.seen.sides == 2 && u64::from(s.extent.whole_frames) >= MIN_WIDTH_OBSERVATIONS)
@@ -252,6 +268,8 @@ impl StairwayTracker {
             keep.centroid_sum += absorbed.centroid_sum;
             keep.floor_sum += absorbed.floor_sum;
             keep.head_sum += absorbed.head_sum;
+            keep.feet.absorb(&absorbed.feet);
+            keep.heads.absorb(&absorbed.heads);
             keep.above += absorbed.above;
             keep.stands.absorb(&absorbed.stands);
             keep.lengths.absorb(&absorbed.lengths);
