@@ -53,6 +53,10 @@ pub struct ExploreConfig {
     /// robot maps around a goal it reaches, the Kinect's 3.5 m of useful
     /// range less the way it turns there.
     pub claim_radius_m: f64,
+    /// The area to explore, `[x_min, y_min, x_max, y_max]` in the map frame
+    /// \[m\]: frontier and drop-edge cells outside it are no goal, as an
+    /// operator bounds a run on open ground. Default none: everywhere.
+    pub area_m: Option<[f64; 4]>,
 }
 
 impl Default for ExploreConfig {
@@ -65,6 +69,7 @@ impl Default for ExploreConfig {
             same_place_m: 0.75,
             give_up_after: 2,
             claim_radius_m: 3.0,
+            area_m: None,
         }
     }
 }
@@ -234,7 +239,8 @@ impl Explorer {
                 *slot = Some((utility, node, target, look));
             }
         };
-        for f in planner.frontiers(c.min_frontier_cells) {
+        let frontiers = planner.frontiers(c.min_frontier_cells);
+        for f in frontiers.into_iter().filter_map(|f| planner.within_area(f, c.area_m, c.min_frontier_cells)) {
             let Some((cost, node)) = planner.cheapest_cell(&f, &costs).filter(|r| r.0.is_finite()) else {
                 continue;
             };
@@ -286,7 +292,8 @@ impl Explorer {
         consider: &mut impl FnMut(f64, usize, ExploreTarget, [f64; 2]),
     ) {
         let c = &self.config;
-        for edge in planner.drop_edges(c.min_frontier_cells) {
+        let edges = planner.drop_edges(c.min_frontier_cells);
+        for edge in edges.into_iter().filter_map(|f| planner.within_area(f, c.area_m, c.min_frontier_cells)) {
             if planner.portals().iter().any(|s| beside_flight(&s.portal, edge.centroid_m)) {
                 continue;
             }

@@ -148,6 +148,25 @@ impl FloorPlanner {
         best.map(|(_, cost, node)| (cost, node))
     }
 
+    /// Frontier `f` less its cells outside `area` (`[x_min, y_min, x_max,
+    /// y_max]`, none: everywhere); `None` when fewer than `min_cells` remain.
+    pub(crate) fn within_area(&self, mut f: Frontier, area: Option<[f64; 4]>, min_cells: usize) -> Option<Frontier> {
+        let Some([x0, y0, x1, y1]) = area else { return Some(f) };
+        let g = self.grid(f.floor)?.geometry;
+        f.indices.retain(|&i| {
+            let [x, y] = g.center_of(g.cell_at(i));
+            (x0..=x1).contains(&x) && (y0..=y1).contains(&y)
+        });
+        if f.indices.len() < min_cells.max(1) {
+            return None;
+        }
+        let sum =
+            f.indices.iter().map(|&i| g.center_of(g.cell_at(i))).fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+        let n = f.indices.len() as f64;
+        (f.cells, f.centroid_m) = (f.indices.len(), [sum[0] / n, sum[1] / n]);
+        Some(f)
+    }
+
     /// Every floor's frontiers with at least `min_cells` cells.
     pub fn frontiers(&self, min_cells: usize) -> Vec<Frontier> {
         (0..self.floor_count()).filter_map(|f| self.grid(f).map(|g| frontiers(g, f, min_cells))).flatten().collect()

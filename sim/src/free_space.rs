@@ -135,6 +135,13 @@ impl FreeSpace {
         ]
     }
 
+    /// The area the grid covers, `[x_min, y_min, x_max, y_max]` \[m\]: the
+    /// extent it was made for and a margin. Outside it nothing is free.
+    pub fn area_m(&self) -> [f64; 4] {
+        let [x, y] = self.origin;
+        [x, y, x + self.cols as f64 * self.resolution_m, y + self.rows as f64 * self.resolution_m]
+    }
+
     /// Whether the robot may stand at `[x, y]`.
     pub fn is_free(&self, p: [f64; 2]) -> bool {
         self.cell(p[0], p[1]).is_some_and(|c| !self.blocked[c.row * self.cols + c.col])

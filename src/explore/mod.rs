@@ -383,17 +383,25 @@ impl Driver<'_> {
         }
     }
 
+    /// The explorer's weights, bounded to the simulated world's area unless they name one:
+    /// past it the camera sees open ground that no robot can drive on.
+    fn explore_config(&self) -> ExploreConfig {
+        let mut config = self.setup.explore.clone();
+        config.area_m = config.area_m.or(Some(self.world.area_m()));
+        config
+    }
+
     /// The explorer's run (or the flat one's): a goal on the maps made so
     /// far every `replan_s` or on arrival, until none is left or time is up.
     fn explore(&mut self, progress: &mut dyn FnMut(f64, f64)) -> Result<()> {
         let mut looked_around_at = Some(self.pose());
-        let mut explorer = Explorer::new(self.setup.explore.clone());
+        let mut explorer = Explorer::new(self.explore_config());
         // The flight it last rode, and which way: the way back from where it leads nowhere.
         let mut came_by: Option<(Portal, bool)> = None;
         while self.robot.time_s() < self.setup.max_time_s {
             if self.fleet_upkeep()? {
                 // A process started anew: its explorer's memory is gone, and it looks around first.
-                explorer = Explorer::new(self.setup.explore.clone());
+                explorer = Explorer::new(self.explore_config());
                 came_by = None;
                 looked_around_at = None;
             }

@@ -168,15 +168,10 @@ impl Driver<'_> {
             .find(|m| reachable > 0.0 && m.explored_m2.iter().sum::<f64>() >= 0.95 * reachable)
             .map(|m| m.time_s);
         let models = self.mapper.stairways();
-        let stairways = self
-            .mapper
-            .portals()
-            .iter()
-            .map(|p| {
-                let model = models.iter().find(|m| m.id == p.stairway).copied();
-                self.stairway_use(p, model)
-            })
-            .collect();
+        let stairways = one_per_flight(self.mapper.portals().iter().map(|p| {
+            let model = models.iter().find(|m| m.id == p.stairway).copied();
+            self.stairway_use(p, model)
+        }));
         ExploreReport {
             policy: self.setup.policy,
             robots: vec![RobotSummary {
@@ -240,6 +235,42 @@ impl Driver<'_> {
     }
 }
 
+/// One entry per true flight, in the order first mapped: a flight that a robot's mapper
+/// holds as two models (one seen from its foot, one from its head, where a landing part-way
+/// keeps them apart) or that several robots mapped is one stairway of the building, which
+/// leads somewhere when any of its entries does, was seen from wherever any of them was, and
+/// was used or refused by each robot any of them names; it shows the model of the most steps.
+/// A stairway on no true flight stays an entry of its own.
+fn one_per_flight(entries: impl Iterator<Item = StairwayUse>) -> Vec<StairwayUse> {
+    let mut flights: Vec<StairwayUse> = Vec::new();
+    for s in entries {
+        let Some(t) = flights.iter_mut().find(|t| t.truth_name.is_some() && t.truth_name == s.truth_name) else {
+            flights.push(s);
+            continue;
+        };
+        // The entry shows the model of the most steps: the fullest view of the flight.
+        let steps = |e: &StairwayUse| e.model.as_ref().map_or(0, |m| m.step_count);
+        if steps(&s) > steps(t) {
+            (t.id, t.found_at_m, t.model) = (s.id, s.found_at_m, s.model.clone());
+        }
+        for robot in s.used_by {
+            if !t.used_by.contains(&robot) {
+                t.used_by.push(robot);
+            }
+        }
+        for refusal in s.refused_by {
+            if !t.refused_by.iter().any(|r| r.robot_id == refusal.robot_id) {
+                t.refused_by.push(refusal);
+            }
+        }
+        t.leads_nowhere &= s.leads_nowhere;
+        if t.seen_from != s.seen_from {
+            t.seen_from = SeenFrom::Both;
+        }
+    }
+    flights
+}
+
 /// Whether portal `p` lies on true flight `f`: both its ends within the
 /// flight's half width (and a margin) of the flight's centre line, rising the same way.
 fn lies_on(p: &Portal, f: &StairTruth) -> bool {
@@ -285,20 +316,7 @@ pub(super) fn fleet_report(runs: &[super::ExploreRun], worlds: &[super::World], 
             }
         })
         .collect();
-    let mut stairways: Vec<StairwayUse> = Vec::new();
-    for s in runs.iter().flat_map(|r| &r.report.stairways) {
-        match stairways.iter_mut().find(|t| t.truth_name.is_some() && t.truth_name == s.truth_name) {
-            Some(t) => {
-                t.used_by.extend(s.used_by.iter().cloned());
-                t.refused_by.extend(s.refused_by.iter().cloned());
-                t.leads_nowhere &= s.leads_nowhere;
-                if t.seen_from != s.seen_from {
-                    t.seen_from = SeenFrom::Both;
-                }
-            }
-            None => stairways.push(s.clone()),
-        }
-    }
+    let mut stairways = one_per_flight(runs.iter().flat_map(|r| r.report.stairways.iter().cloned()));
     // A robot may ride a flight it knows only from the fleet's map, which its own report leaves out.
     for s in &mut stairways {
         for robot in runs.iter().flat_map(|r| &r.report.robots) {
@@ -317,5 +335,46 @@ pub(super) fn fleet_report(runs: &[super::ExploreRun], worlds: &[super::World], 
         explored_95_s: runs.iter().filter_map(|r| r.report.explored_95_s).reduce(f64::min),
         floors,
         stairways,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(id: usize, truth: Option<&str>, seen_from: SeenFrom, robot: &str, nowhere: bool) -> StairwayUse {
+        StairwayUse {
+            id,
+            truth_name: truth.map(str::to_string),
+            seen_from,
+            found_at_m: [0.0; 3],
+            used_by: vec![robot.to_string()],
+            refused_by: vec![Refusal { robot_id: robot.to_string(), reasons: vec![format!("reason {id}")] }],
+            leads_nowhere: nowhere,
+            model: None,
+        }
+    }
+
+    #[test]
+    fn two_models_of_one_flight_are_one_stairway_and_false_ones_stay_apart() {
+        let flights = one_per_flight(
+            [
+                entry(0, Some("lobby"), SeenFrom::Below, "spot", false),
+                entry(1, None, SeenFrom::Below, "spot", true),
+                entry(2, Some("lobby"), SeenFrom::Above, "spot", true),
+                entry(3, None, SeenFrom::Above, "spot", true),
+                entry(4, Some("lobby"), SeenFrom::Above, "wheelchair", true),
+            ]
+            .into_iter(),
+        );
+        let ids: Vec<usize> = flights.iter().map(|s| s.id).collect();
+        assert_eq!(ids, [0, 1, 3]);
+        let lobby = &flights[0];
+        assert_eq!(lobby.seen_from, SeenFrom::Both);
+        assert!(!lobby.leads_nowhere, "one of its models reaches both floors");
+        assert_eq!(lobby.used_by, ["spot", "wheelchair"]);
+        let refusals: Vec<(&str, &str)> =
+            lobby.refused_by.iter().map(|r| (r.robot_id.as_str(), r.reasons[0].as_str())).collect();
+        assert_eq!(refusals, [("spot", "reason 0"), ("wheelchair", "reason 4")]);
     }
 }

@@ -92,6 +92,13 @@ impl World {
         self.survey.floors.iter().position(|f| (f.elevation_m - z).abs() < SAME_FLOOR_M)
     }
 
+    /// The area the simulated world holds, `[x_min, y_min, x_max, y_max]` \[m\]: the
+    /// building's plan and a margin, beyond which its open-air floors go on
+    /// as far as the camera sees but nothing is free to drive on.
+    pub(crate) fn area_m(&self) -> [f64; 4] {
+        self.free.first().map_or([0.0; 4], FreeSpace::area_m)
+    }
+
     /// Whether the robot may truly stand at `xy` on floor `floor`.
     pub(crate) fn free(&self, floor: usize, xy: [f64; 2]) -> bool {
         self.free.get(floor).is_some_and(|f| f.is_free(xy))

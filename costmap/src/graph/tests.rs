@@ -317,20 +317,38 @@ fn a_drop_too_deep_to_step_down_is_looked_over_from_where_the_body_clears_it() {
     assert!((0.25..=0.25 + 0.1 + 0.025).contains(&short_m), "{short_m:.3} m short of the drop: {goal:?}");
 }
 
-#[test]
-fn a_goal_another_robot_has_claimed_is_left_to_it_while_another_is_left() {
-    use crate::explore::{ExploreConfig, ExploreTarget, Explorer};
-    // A 10 x 5 m floor known but for its first and last columns: two frontiers, at its
-    // west and its east ends, the east one nearer the robot.
+/// A 10 x 5 m floor known but for its first and last columns, so with two frontiers at its west
+/// and its east ends, and a robot nearer the east one.
+fn two_frontiers() -> (FloorPlanner, Waypoint) {
     let mut cells = vec![Occupancy::Free; 200];
     for row in 0..10 {
         cells[row * 20] = Occupancy::Unknown;
         cells[row * 20 + 19] = Occupancy::Unknown;
     }
-    let mut planner =
+    let planner =
         FloorPlanner::new(vec![floor(20, 10, 0.0, cells)], vec![], robot(0.2, false), VerdictConfig::default())
             .unwrap();
-    let from = Waypoint { floor: 0, xy_m: [7.0, 2.5] };
+    (planner, Waypoint { floor: 0, xy_m: [7.0, 2.5] })
+}
+
+#[test]
+fn a_frontier_outside_the_area_to_explore_is_no_goal() {
+    use crate::explore::{ExploreConfig, Explorer};
+    // Bounded to the floor's west half, only the west frontier is a goal; bounded to a strip
+    // that leaves fewer cells of either than a frontier needs, none is.
+    let (mut planner, from) = two_frontiers();
+    let bounded = |area_m| Explorer::new(ExploreConfig { area_m: Some(area_m), ..ExploreConfig::default() });
+    let west = bounded([0.0, 0.0, 5.0, 5.0]).next(&mut planner, from).unwrap().expect("the west frontier");
+    assert!(west.goal.xy_m[0] < 2.0, "{west:?}");
+    assert_eq!(bounded([0.0, 0.0, 10.0, 1.0]).next(&mut planner, from).unwrap(), None);
+    let east = Explorer::new(ExploreConfig::default()).next(&mut planner, from).unwrap().expect("a frontier");
+    assert!(east.goal.xy_m[0] > 8.0, "unbounded, the nearer: {east:?}");
+}
+
+#[test]
+fn a_goal_another_robot_has_claimed_is_left_to_it_while_another_is_left() {
+    use crate::explore::{ExploreConfig, ExploreTarget, Explorer};
+    let (mut planner, from) = two_frontiers();
     let mut explorer = Explorer::new(ExploreConfig::default());
     let east = explorer.next(&mut planner, from).unwrap().expect("a frontier");
     assert!(matches!(east.target, ExploreTarget::Frontier { .. }) && east.goal.xy_m[0] > 8.0, "{east:?}");
