@@ -25,12 +25,6 @@ use crate::map::{
 use crate::model::{ModelConfig, ModelConfigError, StairwayModel, StairwayTracker, TrackerState};
 use octomap_sys::OccupancyTree;
 
-/// Least area at one height around the camera that makes a floor level
-/// \[m^2\]: a tread is 0.22-0.35 m deep, so the treads of flights up to
-/// about 3 m wide stay under it (a 2.4 m lobby flight's are 0.67 m^2),
-/// while a floor, a corridor or a landing seen from 0.5-3 m away exceeds it.
-const LEVEL_MIN_AREA_M2: f64 = 1.0;
-
 /// Everything the mapper is tuned by. Unknown keys are an error.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -298,15 +292,11 @@ impl StairwayMapper {
             self.octree_frames += 1;
         }
         self.frames += 1;
-        let under = self.floor_under(map_from_camera);
-        let floor_z = under.map(|u| u.0);
+        let floor_z = self.floor_under(map_from_camera);
         let t = map_from_camera.translation.vector;
-        // On a flight, the treads under the camera are no floor. Nor is a surface too small to
-        // be one a floor level: a tread of a flight not yet modelled that far.
-        if let Some((z, area_m2)) = under.filter(|_| !self.on_a_flight([t.x, t.y])) {
-            if area_m2 >= LEVEL_MIN_AREA_M2 {
-                self.add_level(z);
-            }
+        // On a flight, the treads under the camera are no floor.
+        if let Some(z) = floor_z.filter(|_| !self.on_a_flight([t.x, t.y])) {
+            self.add_level(z);
             self.add_stood([t.x, t.y, z, blind_radius_m(camera, map_from_camera, z)]);
         }
         let detected = observation.is_some();
@@ -318,9 +308,8 @@ impl StairwayMapper {
     }
 
     /// The most common height (2 cm bins) of the known cells between 0.5
-    /// and 3 m from the camera and at least 0.2 m below it, with the area
-    /// of the cells at that height \[m, m^2\].
-    fn floor_under(&self, map_from_camera: &Isometry3<f64>) -> Option<(f64, f64)> {
+    /// and 3 m from the camera and at least 0.2 m below it.
+    fn floor_under(&self, map_from_camera: &Isometry3<f64>) -> Option<f64> {
         let map = self.elevation.as_ref()?;
         let g = map.geometry();
         let c = map_from_camera.translation.vector;
@@ -346,9 +335,7 @@ impl StairwayMapper {
             }
         }
         let best = bins.into_iter().max_by(|a, b| a.1 .0.cmp(&b.1 .0).then(b.0.cmp(&a.0)))?;
-        // Every other cell each way: each sample stands for four cells.
-        let area_m2 = best.1 .0 as f64 * 4.0 * g.resolution_m * g.resolution_m;
-        (best.1 .0 >= 20).then(|| (best.1 .1 / best.1 .0 as f64, area_m2))
+        (best.1 .0 >= 20).then(|| best.1 .1 / best.1 .0 as f64)
     }
 
     /// Whether `xy` lies over a modelled flight, between its foot and its head.
@@ -639,39 +626,6 @@ mod tests {
         assert!(mapper.feed(&small, &camera, &level).is_err(), "an image that does not fit the camera");
         assert!(mapper.stairways().is_empty() && mapper.portals().is_empty());
         assert_eq!(mapper.counts(), (2, 0));
-    }
-
-    #[test]
-    fn a_strip_the_size_of_a_tread_is_no_floor_level_and_a_floor_is() {
-        // A camera 0.6 m up, looking 45 deg down along +y, over a floor at z = 0 seen whole, or
-        // only as a strip 0.3 m deep and 2.4 m wide across its view 1.2 m ahead (a lobby's tread).
-        let camera = PinholeCamera::kinect_v1();
-        let pose = Isometry3::from_parts(
-            Translation3::new(0.0, 0.0, 0.6),
-            UnitQuaternion::from_euler_angles(-std::f64::consts::FRAC_PI_4 * 3.0, 0.0, 0.0),
-        );
-        let frame = |strip: bool| {
-            DepthImage::from_fn(640, 480, |u, v| {
-                let ray = pose.rotation * camera.ray(f64::from(u), f64::from(v));
-                let t = -pose.translation.z / ray.z;
-                let hit = pose.translation.vector + ray * t;
-                let on = ray.z < 0.0 && (!strip || ((1.05..1.35).contains(&hit.y) && hit.x.abs() < 1.2));
-                if on {
-                    t as f32
-                } else {
-                    f32::NAN
-                }
-            })
-        };
-        for (strip, levels) in [(true, 0), (false, 1)] {
-            let mut mapper = StairwayMapper::new(MapperConfig::default()).unwrap();
-            for _ in 0..20 {
-                mapper.feed(&frame(strip), &camera, &pose).unwrap();
-            }
-            let floors = mapper.floors();
-            assert_eq!(floors.len(), levels, "strip {strip}: {floors:?}");
-            assert!(floors.iter().all(|z| z.abs() < 0.02), "{floors:?}");
-        }
     }
 
     #[test]
