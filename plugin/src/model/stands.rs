@@ -109,7 +109,7 @@ impl FloorTally {
         match self.0.iter_mut().min_by(|a, b| off(a).total_cmp(&off(b))) {
             Some(c) if full || off(c) < FLOOR_APART_M => {
                 c.0 += sum;
-                c.1 += count;
+                c.1 = c.1.saturating_add(count);
             }
             _ => self.0.push((sum, count)),
         }
@@ -124,7 +124,7 @@ impl FloorTally {
 
     /// Observations counted.
     pub(super) fn len(&self) -> usize {
-        self.0.iter().map(|c| c.1).sum()
+        self.0.iter().fold(0, |n, c| n.saturating_add(c.1))
     }
 
     /// The floor nearest the flight among those the robot stood on for at
@@ -135,10 +135,12 @@ impl FloorTally {
     /// the treads under a robot riding the flight. `None` without observations.
     pub(super) fn nearest_floor(&self, highest: bool) -> Option<f64> {
         let total = self.len();
-        let floors = self.0.iter().filter(|c| 4 * c.1 >= total).map(|c| c.0 / c.1 as f64);
+        // Counts come from stored states too: no arithmetic that can overflow, no empty cluster.
+        let held = || self.0.iter().filter(|c| c.1 > 0);
+        let floors = held().filter(|c| c.1.saturating_mul(4) >= total).map(|c| c.0 / c.1 as f64);
         let nearest = if highest { floors.max_by(f64::total_cmp) } else { floors.min_by(f64::total_cmp) };
         // With the heights spread over five or more floors, none holds a quarter: the most observed.
-        nearest.or_else(|| self.0.iter().max_by_key(|c| c.1).map(|c| c.0 / c.1 as f64))
+        nearest.or_else(|| held().max_by_key(|c| c.1).map(|c| c.0 / c.1 as f64))
     }
 }
 
@@ -173,6 +175,10 @@ mod tests {
             ride.add(f64::from(k));
         }
         assert!(ride.0.len() <= MAX_FLOORS && ride.len() == 10_000);
+        // A stored state's counts at the extremes give an answer, not a panic.
+        let stored = FloorTally(vec![(1.0, usize::MAX), (2.0, 0), (3.0, usize::MAX)]);
+        assert_eq!(stored.len(), usize::MAX);
+        assert!(stored.nearest_floor(true).is_some_and(f64::is_finite));
     }
 
     #[test]
