@@ -3,7 +3,7 @@
 //! of the next goal by cost.
 
 use serde::{Deserialize, Serialize};
-use stairway_plugin::{Occupancy, OccupancyGrid};
+use stairway_plugin::{GridGeometry, Occupancy, OccupancyGrid};
 
 use crate::graph::{FloorPlanner, Plan, PlanError, PortalUse, Waypoint};
 
@@ -111,14 +111,18 @@ fn edges(grid: &OccupancyGrid, floor: usize, min_cells: usize, beyond: impl Fn(u
             }
         }
         if indices.len() >= min_cells {
-            let sum =
-                indices.iter().map(|&i| g.center_of(g.cell_at(i))).fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
-            let n = indices.len() as f64;
             indices.sort_unstable();
-            out.push(Frontier { floor, cells: indices.len(), centroid_m: [sum[0] / n, sum[1] / n], indices });
+            out.push(Frontier { floor, cells: indices.len(), centroid_m: centroid_m(g, &indices), indices });
         }
     }
     out
+}
+
+/// The mean position of the cells at `indices` (at least one) \[m\].
+fn centroid_m(g: GridGeometry, indices: &[usize]) -> [f64; 2] {
+    let sum = indices.iter().map(|&i| g.center_of(g.cell_at(i))).fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+    let n = indices.len() as f64;
+    [sum[0] / n, sum[1] / n]
 }
 
 impl FloorPlanner {
@@ -160,10 +164,7 @@ impl FloorPlanner {
         if f.indices.len() < min_cells.max(1) {
             return None;
         }
-        let sum =
-            f.indices.iter().map(|&i| g.center_of(g.cell_at(i))).fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
-        let n = f.indices.len() as f64;
-        (f.cells, f.centroid_m) = (f.indices.len(), [sum[0] / n, sum[1] / n]);
+        (f.cells, f.centroid_m) = (f.indices.len(), centroid_m(g, &f.indices));
         Some(f)
     }
 
