@@ -4,6 +4,7 @@
 #include <octomap/OcTree.h>
 #include <octomap/AbstractOcTree.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -185,6 +186,34 @@ size_t stw_octree_leaves(const stw_octree *tree, stw_leaf *out, size_t capacity,
             }
         }
         return k;
+    });
+}
+
+size_t stw_octree_node_count(const stw_octree *tree) { return tree->tree.size(); }
+
+int stw_octree_leaves_in_bands(const stw_octree *tree, const double *bands, size_t n_bands, stw_leaf *out,
+                               size_t capacity, size_t *count, double mn[3], double mx[3], stw_error *err) {
+    return guarded(err, -1, [&]() {
+        size_t k = 0;
+        bool any = false;
+        for (auto it = tree->tree.begin_leafs(), end = tree->tree.end_leafs(); it != end; ++it) {
+            const double c[3] = {it.getX(), it.getY(), it.getZ()};
+            const double size = it.getSize(), half = size / 2.0;
+            for (int a = 0; a < 3; a++) {
+                mn[a] = any ? std::min(mn[a], c[a] - half) : c[a] - half;
+                mx[a] = any ? std::max(mx[a], c[a] + half) : c[a] + half;
+            }
+            any = true;
+            bool inside = false;
+            for (size_t b = 0; b < n_bands && !inside; b++) {
+                inside = c[2] + half >= bands[2 * b] && c[2] - half <= bands[2 * b + 1];
+            }
+            if (!inside) continue;
+            if (k < capacity) out[k] = stw_leaf{c[0], c[1], c[2], size, it->getLogOdds(), it.getDepth()};
+            k++;
+        }
+        *count = k;
+        return any ? 1 : 0;
     });
 }
 

@@ -56,6 +56,16 @@ size_t stw_octree_memory_bytes(const stw_octree *tree);
 int stw_octree_extent(const stw_octree *tree, double min[3], double max[3], stw_error *err);
 /* Copies up to `capacity` leaves into `out`; returns the number of leaves. */
 size_t stw_octree_leaves(const stw_octree *tree, stw_leaf *out, size_t capacity, stw_error *err);
+/* The number of nodes, inner and leaf: at least the number of leaves. */
+size_t stw_octree_node_count(const stw_octree *tree);
+/* In one walk over the leaves: copies up to `capacity` of those that reach
+ * into any of the `n_bands` height bands (`bands` holds lo, hi pairs [m]:
+ * a leaf reaches into one when z + size / 2 >= lo and z - size / 2 <= hi)
+ * into `out`, their number into `count`, and the box holding every leaf
+ * (each leaf's centre -/+ size / 2) into `min` and `max`. Returns 1, 0 for
+ * an empty tree, -1 on error. */
+int stw_octree_leaves_in_bands(const stw_octree *tree, const double *bands, size_t n_bands, stw_leaf *out,
+                               size_t capacity, size_t *count, double min[3], double max[3], stw_error *err);
 void stw_octree_prune(stw_octree *tree);
 int stw_octree_equal(const stw_octree *a, const stw_octree *b);
 

@@ -110,6 +110,17 @@ impl Leaf {
     }
 }
 
+/// [`OccupancyTree::leaves_in_bands`]' answer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BandLeaves {
+    /// The leaves that reach into a band, in the tree's order.
+    pub leaves: Vec<Leaf>,
+    /// The lowest corner of the box holding every leaf of the tree \[m\].
+    pub min_m: [f64; 3],
+    /// Its highest corner \[m\].
+    pub max_m: [f64; 3],
+}
+
 /// One `octomap::OcTree`: `Send` (it may move to another thread) but not
 /// `Sync` (OctoMap's queries are not safe to share).
 pub struct OccupancyTree {
@@ -337,6 +348,51 @@ impl OccupancyTree {
             .collect()
     }
 
+    /// The leaves that reach into any of the height bands `(lo, hi)` \[m\]
+    /// (a leaf reaches into one when its top is at `lo` or above and its
+    /// bottom at `hi` or below), in [`Self::leaves`]' order, and the box
+    /// holding every leaf; `None` for an empty tree. One walk over the tree,
+    /// that copies only the leaves asked for.
+    pub fn leaves_in_bands(&self, bands: &[(f64, f64)]) -> Option<BandLeaves> {
+        let flat: Vec<f64> = bands.iter().flat_map(|&(lo, hi)| [lo, hi]).collect();
+        // SAFETY: live tree.
+        let mut capacity = unsafe { ffi::stw_octree_node_count(self.ptr.as_ptr()) };
+        loop {
+            let mut raw: Vec<ffi::stw_leaf> = Vec::with_capacity(capacity);
+            let (mut count, mut lo, mut hi, mut err) = (0usize, [0.0; 3], [0.0; 3], new_error());
+            // SAFETY: live tree; `flat` holds `bands.len()` pairs; `raw` has room for `capacity`
+            // leaves, of which the shim writes at most that many; `lo`, `hi` are 3 doubles each.
+            let code = unsafe {
+                ffi::stw_octree_leaves_in_bands(
+                    self.ptr.as_ptr(),
+                    flat.as_ptr(),
+                    bands.len(),
+                    raw.as_mut_ptr(),
+                    capacity,
+                    &mut count,
+                    lo.as_mut_ptr(),
+                    hi.as_mut_ptr(),
+                    &mut err,
+                )
+            };
+            if code != 1 || err.code != 0 {
+                return None;
+            }
+            if count > capacity {
+                // More leaves than nodes cannot be, but the walk says how many there are.
+                capacity = count;
+                continue;
+            }
+            // SAFETY: the shim wrote the first `count` (at most `capacity`) leaves.
+            unsafe { raw.set_len(count) };
+            let leaves = raw
+                .iter()
+                .map(|l| Leaf { center_m: [l.x, l.y, l.z], size_m: l.size, log_odds: l.log_odds, depth: l.depth })
+                .collect();
+            return Some(BandLeaves { leaves, min_m: lo, max_m: hi });
+        }
+    }
+
     /// Merges children that agree (OctoMap's `prune`).
     pub fn prune(&mut self) {
         // SAFETY: live tree.
@@ -478,6 +534,39 @@ mod tests {
         let (lo, hi) = tree.extent_m().unwrap();
         assert!(lo[0] < 0.05 && hi[0] > 3.0 && hi[0] < 3.1, "{lo:?} {hi:?}");
         assert!(tree.leaves().iter().any(|l| l.probability() > 0.5));
+    }
+
+    #[test]
+    fn the_leaves_in_bands_are_those_of_all_leaves_that_reach_into_one() {
+        let mut tree = OccupancyTree::new(0.05).unwrap();
+        assert!(tree.leaves_in_bands(&[(0.0, 1.0)]).is_none(), "an empty tree has no extent");
+        // A room's four walls, 2 m high, seen from two places: leaves of many sizes, in and out
+        // of the bands, so that the walk leaves whole subtrees alone.
+        let side = |k: usize| -2.0 + 0.1 * (k % 40) as f64;
+        let height = |k: usize| 0.1 * (k / 40) as f64;
+        let walls: Vec<[f64; 3]> = (0..800)
+            .flat_map(|k| {
+                let (s, z) = (side(k), height(k));
+                [[2.0, s, z], [-2.0, s, z], [s, 2.0, z], [s, -2.0, z]]
+            })
+            .collect();
+        for origin in [[0.0, 0.0, 0.4], [1.0, -0.5, 1.2]] {
+            tree.insert_cloud(&walls, origin, 10.0).unwrap();
+        }
+        let all = tree.leaves();
+        let reaches = |l: &Leaf, (lo, hi): (f64, f64)| {
+            l.center_m[2] + l.size_m / 2.0 >= lo && l.center_m[2] - l.size_m / 2.0 <= hi
+        };
+        let bands = [(0.1, 0.3), (1.22, 1.3)];
+        let BandLeaves { leaves: some, min_m: lo, max_m: hi } = tree.leaves_in_bands(&bands).unwrap();
+        let expected: Vec<Leaf> = all.iter().copied().filter(|l| bands.iter().any(|&b| reaches(l, b))).collect();
+        assert!(!expected.is_empty() && expected.len() < all.len(), "{} of {}", expected.len(), all.len());
+        assert_eq!(some, expected);
+        for k in 0..3 {
+            assert_eq!(lo[k], all.iter().map(|l| l.center_m[k] - l.size_m / 2.0).fold(f64::INFINITY, f64::min));
+            assert_eq!(hi[k], all.iter().map(|l| l.center_m[k] + l.size_m / 2.0).fold(f64::NEG_INFINITY, f64::max));
+        }
+        assert!(tree.leaves_in_bands(&[]).unwrap().leaves.is_empty());
     }
 
     #[test]

@@ -117,15 +117,16 @@ pub fn band(tree: &OccupancyTree, z_lo: f64, z_hi: f64, elevation_m: f64) -> Opt
 }
 
 /// [`band`] for each `(z_lo, z_hi, elevation_m)`, from one walk over the
-/// tree's leaves (a walk costs as much as the rest together on a large
-/// map); empty for an empty tree.
+/// tree's leaves that copies only those reaching into a band (on a large
+/// map the walk and the copies cost more than the rest together); empty
+/// for an empty tree.
 pub fn bands(tree: &OccupancyTree, bands: &[(f64, f64, f64)]) -> Vec<OccupancyGrid> {
     let res = tree.resolution_m();
     let threshold = tree.sensor_model().occupancy_threshold;
     // Occupied above the threshold's log-odds: no exponential per leaf.
     let occupied_above = (threshold / (1.0 - threshold)).ln();
-    let leaves = tree.leaves();
-    let Some((lo, hi)) = leaves_extent(&leaves) else {
+    let ranges: Vec<(f64, f64)> = bands.iter().map(|&(z_lo, z_hi, _)| (z_lo, z_hi)).collect();
+    let Some(octomap_sys::BandLeaves { leaves, min_m: lo, max_m: hi }) = tree.leaves_in_bands(&ranges) else {
         return Vec::new();
     };
     // Free first, so that occupied leaves win where both touch a cell.
@@ -159,19 +160,6 @@ pub fn bands(tree: &OccupancyTree, bands: &[(f64, f64, f64)]) -> Vec<OccupancyGr
             grid
         })
         .collect()
-}
-
-/// The box holding every leaf \[m\]; `None` for none.
-fn leaves_extent(leaves: &[Leaf]) -> Option<([f64; 3], [f64; 3])> {
-    let first = leaves.first()?;
-    let (mut lo, mut hi) = (first.center_m, first.center_m);
-    for l in leaves {
-        for k in 0..3 {
-            lo[k] = lo[k].min(l.center_m[k] - l.size_m / 2.0);
-            hi[k] = hi[k].max(l.center_m[k] + l.size_m / 2.0);
-        }
-    }
-    Some((lo, hi))
 }
 
 /// How far the floor's surface may lie from its estimated level \[m\]:
