@@ -62,6 +62,11 @@ stw_octree *from_stream_bt(std::istream &in, stw_error *err) {
     return out;
 }
 
+// The leaf at `it`, as the C side holds it.
+stw_leaf leaf_of(const octomap::OcTree::leaf_iterator &it) {
+    return stw_leaf{it.getX(), it.getY(), it.getZ(), it.getSize(), it->getLogOdds(), it.getDepth()};
+}
+
 }  // namespace
 
 extern "C" {
@@ -176,14 +181,7 @@ size_t stw_octree_leaves(const stw_octree *tree, stw_leaf *out, size_t capacity,
     return guarded(err, static_cast<size_t>(0), [&]() {
         size_t k = 0;
         for (auto it = tree->tree.begin_leafs(), end = tree->tree.end_leafs(); it != end; ++it, ++k) {
-            if (k < capacity) {
-                out[k].x = it.getX();
-                out[k].y = it.getY();
-                out[k].z = it.getZ();
-                out[k].size = it.getSize();
-                out[k].log_odds = it->getLogOdds();
-                out[k].depth = it.getDepth();
-            }
+            if (k < capacity) out[k] = leaf_of(it);
         }
         return k;
     });
@@ -197,8 +195,8 @@ int stw_octree_leaves_in_bands(const stw_octree *tree, const double *bands, size
         size_t k = 0;
         bool any = false;
         for (auto it = tree->tree.begin_leafs(), end = tree->tree.end_leafs(); it != end; ++it) {
-            const double c[3] = {it.getX(), it.getY(), it.getZ()};
-            const double size = it.getSize(), half = size / 2.0;
+            const stw_leaf leaf = leaf_of(it);
+            const double c[3] = {leaf.x, leaf.y, leaf.z}, half = leaf.size / 2.0;
             for (int a = 0; a < 3; a++) {
                 mn[a] = any ? std::min(mn[a], c[a] - half) : c[a] - half;
                 mx[a] = any ? std::max(mx[a], c[a] + half) : c[a] + half;
@@ -209,7 +207,7 @@ int stw_octree_leaves_in_bands(const stw_octree *tree, const double *bands, size
                 inside = c[2] + half >= bands[2 * b] && c[2] - half <= bands[2 * b + 1];
             }
             if (!inside) continue;
-            if (k < capacity) out[k] = stw_leaf{c[0], c[1], c[2], size, it->getLogOdds(), it.getDepth()};
+            if (k < capacity) out[k] = leaf;
             k++;
         }
         *count = k;

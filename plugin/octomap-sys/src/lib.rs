@@ -110,6 +110,12 @@ impl Leaf {
     }
 }
 
+impl From<&ffi::stw_leaf> for Leaf {
+    fn from(l: &ffi::stw_leaf) -> Self {
+        Self { center_m: [l.x, l.y, l.z], size_m: l.size, log_odds: l.log_odds, depth: l.depth }
+    }
+}
+
 /// [`OccupancyTree::leaves_in_bands`]' answer.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BandLeaves {
@@ -343,9 +349,7 @@ impl OccupancyTree {
         // SAFETY: `raw` holds `n` writable leaves.
         let m = unsafe { ffi::stw_octree_leaves(self.ptr.as_ptr(), raw.as_mut_ptr(), n, &mut err) };
         raw.truncate(m.min(n));
-        raw.iter()
-            .map(|l| Leaf { center_m: [l.x, l.y, l.z], size_m: l.size, log_odds: l.log_odds, depth: l.depth })
-            .collect()
+        raw.iter().map(Leaf::from).collect()
     }
 
     /// The leaves that reach into any of the height bands `(lo, hi)` \[m\]
@@ -385,10 +389,7 @@ impl OccupancyTree {
             }
             // SAFETY: the shim wrote the first `count` (at most `capacity`) leaves.
             unsafe { raw.set_len(count) };
-            let leaves = raw
-                .iter()
-                .map(|l| Leaf { center_m: [l.x, l.y, l.z], size_m: l.size, log_odds: l.log_odds, depth: l.depth })
-                .collect();
+            let leaves = raw.iter().map(Leaf::from).collect();
             return Some(BandLeaves { leaves, min_m: lo, max_m: hi });
         }
     }
