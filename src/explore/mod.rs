@@ -54,6 +54,13 @@ const ORACLE_VIEW_M: f64 = 2.5;
 /// camera must look down steeper than a flight (20-45 deg) to see its treads from the head.
 const LOOK_DOWN_DEG: f64 = 30.0;
 
+/// A goal given up after the robot moved less than this \[m\] leaves it pinned.
+const PINNED_M: f64 = 0.05;
+
+/// A pinned robot backs away this far before it looks around \[m\]: a stride
+/// or so, off the solid its believed pose drove it against.
+const RECOVERY_BACK_M: f64 = 0.3;
+
 /// Looking down, it sweeps this far either side of the drop \[deg\]: a level Kinect sees
 /// 29 deg either side, so the sweep covers about 130 deg of the edge.
 const LOOK_DOWN_SWEEP_DEG: f64 = 35.0;
@@ -441,11 +448,18 @@ impl Driver<'_> {
                 let crossing = matches!(goal.target, ExploreTarget::NewFloor { .. });
                 f.claim(Some([goal.goal.xy_m[0], goal.goal.xy_m[1], floor_z]), crossing, self.robot.time_s());
             }
+            let before = self.pose();
             let mut reached = self.follow(&goal.plan, &mut planner);
             if matches!(goal.target, ExploreTarget::NewFloor { .. } | ExploreTarget::Inspect { .. })
                 && self.stopped_at_flight_end(goal.goal, floor_z)
             {
                 (reached, self.stuck) = (true, false);
+            }
+            if self.stuck && (self.pose().x - before.x).hypot(self.pose().y - before.y) < PINNED_M {
+                // Pinned: where it believes it stands, every plan starts into a solid. Back away
+                // from it and look around: the walls in view realign the pose it believes.
+                self.back_off(RECOVERY_BACK_M);
+                self.turn_by(std::f64::consts::TAU);
             }
             if reached {
                 if let ExploreTarget::NewFloor { stairway, up } = goal.target {

@@ -188,6 +188,14 @@ impl EdgeLengths {
     /// and lines that run on past an end give more: the whole views are
     /// the densest stretch.
     pub fn mode_width(&self) -> Option<(f64, f64)> {
+        self.mode_agreed_by(1)
+    }
+
+    /// [`Self::mode_width`] when at least `min` lengths lie in its stretch,
+    /// else `None`: lengths scattered so that fewer agree come from frames
+    /// that each saw the edge cut, by its own amount, and no such stretch
+    /// holds the width.
+    pub fn mode_agreed_by(&self, min: u64) -> Option<(f64, f64)> {
         let stretch = |start: u32| self.bins.range(start..start.saturating_add(Self::MODE_BINS));
         let mut best: Option<(u32, u64)> = None;
         for &start in self.bins.keys() {
@@ -196,7 +204,7 @@ impl EdgeLengths {
                 best = Some((start, n));
             }
         }
-        let (start, total) = best?;
+        let (start, total) = best.filter(|&(_, n)| n >= min)?;
         let at = |q: f64| Self::quantile_of(stretch(start), total, q);
         let (w, lo, hi) = (at(0.5)?, at(0.25)?, at(0.75)?);
         Some((w, ((hi - lo) / 2.0).max(Self::BIN_M)))
@@ -245,6 +253,22 @@ mod tests {
         assert!((p90 - 1.2).abs() <= 0.005, "p90 {p90}");
         assert!(EdgeLengths::default().quantile(0.9).is_none());
         assert!(EdgeLengths::default().mode_width().is_none());
+    }
+
+    #[test]
+    fn lengths_that_each_saw_the_edge_cut_by_its_own_amount_agree_on_no_width() {
+        // Seventeen frames close over a 2 m nosing, each holding another piece of it: the
+        // densest 2.5 cm holds two of them, which say nothing of the width.
+        let pieces =
+            [0.06, 0.07, 0.11, 0.13, 0.17, 0.36, 0.37, 0.59, 0.72, 0.75, 0.8, 0.89, 0.97, 1.0, 1.06, 1.19, 1.23];
+        let mut lengths = EdgeLengths::default();
+        pieces.iter().for_each(|&l| lengths.add(l));
+        assert!(lengths.mode_width().is_some());
+        assert_eq!(lengths.mode_agreed_by(5), None);
+        // Five frames that see it whole, among them, do.
+        (0..5).for_each(|k| lengths.add(2.0 + k as f64 * 0.003));
+        let (w, _) = lengths.mode_agreed_by(5).expect("five agree");
+        assert!((w - 2.0).abs() <= 0.01, "{w}");
     }
 
     #[test]

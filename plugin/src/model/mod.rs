@@ -196,7 +196,8 @@ pub enum WidthSource {
     /// The aggregate's extent across the flight (the widest edges, 2nd to 98th percentile).
     #[default]
     Aggregate,
-    /// The most common length of each observation's longest edge (see [`EdgeLengths::mode_width`]).
+    /// The most common length of each observation's longest edge, where at
+    /// least [`MIN_WIDTH_OBSERVATIONS`] agree (see [`EdgeLengths::mode_agreed_by`]).
     EdgeLengths,
     /// The most common length of the edges seen whole, both ends observed:
     /// used once both sides of the flight have been seen.

@@ -205,10 +205,9 @@ impl StairwayTracker {
             .then(|| s.extent.whole.mode_width())
             .flatten()
             .map(|w| (w, WidthSource::WholeEdges));
-        let any = (s.lengths.len() >= MIN_WIDTH_OBSERVATIONS)
-            .then(|| s.lengths.mode_width())
-            .flatten()
-            .map(|w| (w, WidthSource::EdgeLengths));
+        // Lengths of which fewer agree are all cut: the aggregate's widest edges bound the width better.
+        let any = s.lengths.mode_agreed_by(MIN_WIDTH_OBSERVATIONS).map(|w| (w, WidthSource::EdgeLengths));
+        let sides_seen = model.seen.sides;
         if let Some(((w, se), source)) = whole.or(any) {
             model.size_m.width = w;
             model.std_error.width_m = se;
@@ -218,6 +217,12 @@ impl StairwayTracker {
         // fewer of them the width is the lower bound that one side promises.
         if model.width_source != WidthSource::WholeEdges {
             model.seen.sides = model.seen.sides.min(1);
+        }
+        // Where a side was not seen, the aggregate's widest edges, each cut by its own amount,
+        // bound the width from below; their spread is not the bound's error, which is one
+        // edge's extent's: a voxel.
+        if sides_seen < 2 && model.width_source == WidthSource::Aggregate {
+            model.std_error.width_m = config.voxel_m;
         }
         s.seen_from_under = s.stands.mostly_under(&model);
         model.id = s.id;
