@@ -182,8 +182,9 @@ pub enum StepEstimate {
     Differences,
 }
 
-/// Observations whose edge lengths give the width; with fewer, the
-/// aggregate's extent does. Once both sides of the flight have been seen
+/// Observations whose longest edges must agree (lie within 2.5 cm) for
+/// their lengths to give the width; where fewer do, the aggregate's extent
+/// does. Once both sides of the flight have been seen
 /// ([`Seen::sides`]), the lengths of the edges seen whole give it
 /// ([`WidthSource::WholeEdges`]); until then any frame's longest edge
 /// does, a lower bound.

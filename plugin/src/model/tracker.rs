@@ -205,7 +205,8 @@ impl StairwayTracker {
             .then(|| s.extent.whole.mode_width())
             .flatten()
             .map(|w| (w, WidthSource::WholeEdges));
-        // Lengths of which fewer agree are all cut: the aggregate's widest edges bound the width better.
+        // Lengths of which fewer agree come from frames that each saw the edge cut by its own
+        // amount: the aggregate's widest edges bound the width better.
         let any = s.lengths.mode_agreed_by(MIN_WIDTH_OBSERVATIONS).map(|w| (w, WidthSource::EdgeLengths));
         let sides_seen = model.seen.sides;
         if let Some(((w, se), source)) = whole.or(any) {
