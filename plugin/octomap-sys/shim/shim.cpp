@@ -195,8 +195,8 @@ int stw_octree_leaves_in_bands(const stw_octree *tree, const double *bands, size
         size_t k = 0;
         bool any = false;
         for (auto it = tree->tree.begin_leafs(), end = tree->tree.end_leafs(); it != end; ++it) {
-            const stw_leaf leaf = leaf_of(it);
-            const double c[3] = {leaf.x, leaf.y, leaf.z}, half = leaf.size / 2.0;
+            // Only the position for every leaf: its node's value is read for those kept.
+            const double c[3] = {it.getX(), it.getY(), it.getZ()}, half = it.getSize() / 2.0;
             for (int a = 0; a < 3; a++) {
                 mn[a] = any ? std::min(mn[a], c[a] - half) : c[a] - half;
                 mx[a] = any ? std::max(mx[a], c[a] + half) : c[a] + half;
@@ -207,7 +207,7 @@ int stw_octree_leaves_in_bands(const stw_octree *tree, const double *bands, size
                 inside = c[2] + half >= bands[2 * b] && c[2] - half <= bands[2 * b + 1];
             }
             if (!inside) continue;
-            if (k < capacity) out[k] = leaf;
+            if (k < capacity) out[k] = leaf_of(it);
             k++;
         }
         *count = k;
