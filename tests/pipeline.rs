@@ -215,3 +215,28 @@ fn drops_seen_from_above_are_cliffs_for_robots_that_cannot_step_down_them() {
         }
     }
 }
+
+#[test]
+fn the_lab_entrance_seen_from_its_landing_is_seen_from_above() {
+    // From the lobby out through the front door to the entrance's head: on its small landing
+    // the street below fills more of the map around the robot than the floor it stands on.
+    let b = building::load(Path::new("maps/three-floor-lab/building.toml")).unwrap();
+    let mut config =
+        SimConfig { floor: Some("ground".into()), route: Some("entrance-down".into()), ..SimConfig::default() };
+    config.mount.tilt_deg = 30.0;
+    config.trajectory.speed_m_s = 0.15;
+    let sims = Simulation::sequence(&b, vec![config]).unwrap();
+    let truth = sims[0].truth().iter().find(|t| t.name == "entrance").unwrap().clone();
+    let result =
+        pipeline::run(office_input(&sims), "map", MapperConfig::default(), &[], &mut |_| {}, &mut |_, _| {}).unwrap();
+    let floors = result.mapper.floors();
+    assert!(floors.iter().all(|z| (z - 0.51).abs() < 0.03), "the robot stood on the ground floor only: {floors:?}");
+    let stairways = result.mapper.stairways();
+    let m = stairways
+        .iter()
+        .find(|m| (m.top_m[0] - truth.top_m[0]).hypot(m.top_m[1] - truth.top_m[1]) < 0.5)
+        .unwrap_or_else(|| panic!("no model at the entrance's head; models {stairways:?}"));
+    assert_eq!(m.seen_from, stairway_plugin::SeenFrom::Above, "{m:?}");
+    assert!(m.seen.head && (m.top_m[2] - truth.top_m[2]).abs() < 0.03, "head at {:?}", m.top_m);
+    assert!((m.step_height_m - truth.step_height_m).abs() < 0.01, "h {}", m.step_height_m);
+}

@@ -32,6 +32,12 @@ use stairway_plugin::{CellIndex, Portal};
 
 use crate::graph::{FloorPlanner, Plan, PlanError, Waypoint};
 
+/// The longest stretch of a drop's edge that one look down covers \[m\]: a
+/// look at its middle sees half of it either side, which is what a Kinect's
+/// 57 deg field spans about a metre out, where a look over the lip meets the
+/// treads below it. A longer edge gets a look at each piece.
+pub const OVERLOOK_SPAN_M: f64 = 1.0;
+
 /// How the explorer weighs its candidates. Every field has a default.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -126,6 +132,7 @@ pub struct Explorer {
     /// Per flight and way (its id, up): the tries to cross it.
     crossings_tried: HashMap<(usize, bool), u32>,
     inspected: Vec<usize>,
+    /// Where drops were looked down at (floor, place).
     overlooked: Vec<Waypoint>,
     claims: Vec<Waypoint>,
     crossings: Vec<Waypoint>,
@@ -152,11 +159,16 @@ impl Explorer {
 
     /// Records that the robot went for `goal` (and got there or not): a
     /// place tried `give_up_after` times is given up; a stairway looked at
-    /// is not inspected again.
+    /// is not inspected again, nor a piece of a drop's edge looked over again.
     pub fn tried(&mut self, goal: &ExploreGoal) {
         match goal.target {
             ExploreTarget::Inspect { stairway } => self.inspected.push(stairway),
-            ExploreTarget::Overlook { .. } => self.overlooked.push(goal.goal),
+            // A piece of a drop's edge is looked at once, reached or not; the place stood on
+            // is not tried up, as the next piece is looked at from beside it.
+            ExploreTarget::Overlook { .. } => {
+                self.overlooked.push(Waypoint { floor: goal.goal.floor, xy_m: goal.look_at_m });
+                return;
+            }
             _ => {}
         }
         if let ExploreTarget::NewFloor { stairway, up } = goal.target {
@@ -283,8 +295,9 @@ impl Explorer {
         }))
     }
 
-    /// Offers a look down from each drop edge that no known flight explains
-    /// (none runs within a metre of it) and that it has not looked down from yet.
+    /// Offers a look down at each piece of a drop edge ([`OVERLOOK_SPAN_M`]
+    /// long at most) that no known flight explains (none runs within a
+    /// metre of it) and that has not been looked down at yet.
     fn consider_overlooks(
         &self,
         planner: &FloorPlanner,
@@ -294,23 +307,30 @@ impl Explorer {
         let c = &self.config;
         let edges = planner.drop_edges(c.min_frontier_cells);
         for edge in edges.into_iter().filter_map(|f| planner.within_area(f, c.area_m, c.min_frontier_cells)) {
-            if planner.portals().iter().any(|s| beside_flight(&s.portal, edge.centroid_m)) {
-                continue;
-            }
-            let Some((cost, node)) = planner.cell_over(&edge, costs) else {
+            let Some(g) = planner.grid(edge.floor).map(|g| g.geometry) else {
                 continue;
             };
-            let at = planner.waypoint_of(node);
-            if self.overlooked.iter().any(|w| near(w, &at, 2.0 * c.same_place_m)) || self.given_up(&at) {
-                continue;
+            for piece in edge.pieces(g, OVERLOOK_SPAN_M) {
+                let looked_at = Waypoint { floor: piece.floor, xy_m: piece.centroid_m };
+                if planner.portals().iter().any(|s| beside_flight(&s.portal, piece.centroid_m))
+                    || self.overlooked.iter().any(|w| near(w, &looked_at, OVERLOOK_SPAN_M / 2.0))
+                {
+                    continue;
+                }
+                // Where to stand: over the piece's middle, to look straight at it.
+                let Some((cost, node)) = planner.cell_over(&piece.middle(g), costs) else {
+                    continue;
+                };
+                if self.given_up(&planner.waypoint_of(node)) {
+                    continue;
+                }
+                consider(
+                    c.inspect_gain_m - c.travel_weight * cost,
+                    node,
+                    ExploreTarget::Overlook { length_m: piece.cells as f64 * g.resolution_m },
+                    piece.centroid_m,
+                );
             }
-            let length_m = edge.cells as f64 * planner.resolution_m(edge.floor);
-            consider(
-                c.inspect_gain_m - c.travel_weight * cost,
-                node,
-                ExploreTarget::Overlook { length_m },
-                edge.centroid_m,
-            );
         }
     }
 

@@ -21,6 +21,54 @@ pub struct Frontier {
     pub indices: Vec<usize>,
 }
 
+impl Frontier {
+    /// Its cell nearest its centroid, as a run of its own.
+    pub fn middle(&self, g: GridGeometry) -> Frontier {
+        let off = |i: usize| {
+            let p = g.center_of(g.cell_at(i));
+            (p[0] - self.centroid_m[0]).hypot(p[1] - self.centroid_m[1])
+        };
+        let nearest = self.indices.iter().copied().min_by(|&a, &b| off(a).total_cmp(&off(b)));
+        let indices: Vec<usize> = nearest.into_iter().collect();
+        let centroid_m = indices.first().map_or(self.centroid_m, |&i| g.center_of(g.cell_at(i)));
+        Frontier { floor: self.floor, cells: indices.len(), centroid_m, indices }
+    }
+
+    /// This run cut across its length into pieces of at most `span_m`, each
+    /// with its own centroid: its cells (in `g`) split by where they lie
+    /// along the run's main axis.
+    pub fn pieces(&self, g: GridGeometry, span_m: f64) -> Vec<Frontier> {
+        let at: Vec<[f64; 2]> = self.indices.iter().map(|&i| g.center_of(g.cell_at(i))).collect();
+        let n = at.len().max(1) as f64;
+        let mean = at.iter().fold([0.0, 0.0], |m, p| [m[0] + p[0] / n, m[1] + p[1] / n]);
+        let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+        for p in &at {
+            let (dx, dy) = (p[0] - mean[0], p[1] - mean[1]);
+            (sxx, sxy, syy) = (sxx + dx * dx, sxy + dx * dy, syy + dy * dy);
+        }
+        let axis = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+        let along: Vec<f64> =
+            at.iter().map(|p| (p[0] - mean[0]) * axis.cos() + (p[1] - mean[1]) * axis.sin()).collect();
+        let (lo, hi) = along.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
+        let count = (((hi - lo) / span_m.max(g.resolution_m)).ceil() as usize).max(1);
+        let mut pieces: Vec<Vec<usize>> = vec![Vec::new(); count];
+        for (k, &t) in along.iter().enumerate() {
+            let piece = (((t - lo) / (hi - lo).max(1e-9) * count as f64) as usize).min(count - 1);
+            pieces[piece].push(k);
+        }
+        pieces
+            .into_iter()
+            .filter(|ks| !ks.is_empty())
+            .map(|ks| {
+                let m = ks.len() as f64;
+                let centroid_m = ks.iter().fold([0.0, 0.0], |c, &k| [c[0] + at[k][0] / m, c[1] + at[k][1] / m]);
+                let indices = ks.iter().map(|&k| self.indices[k]).collect();
+                Frontier { floor: self.floor, cells: ks.len(), centroid_m, indices }
+            })
+            .collect()
+    }
+}
+
 /// What the robot should explore next.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::PinholeCamera;
 use crate::depth::DepthImage;
 use crate::detect::{DetectError, DetectorConfig, EdgeObservation, StairEdgeDetector};
+use crate::map::floor;
 use crate::map::octree::{bands, keep_supported_floor};
 use crate::map::{
     ElevationConfig, ElevationMap, GridGeometry, Occupancy, OccupancyGrid, OctreeConfig, OctreeMap, Portal,
@@ -160,6 +161,7 @@ pub struct StairwayMapper {
     last_octree_pose: Option<Isometry3<f64>>,
     octree_frames: usize,
     stood_m: Vec<[f64; 4]>,
+    floor_hold: floor::FloorHold,
 }
 
 /// The stair edges of one frame for [`StairwayMapper::feed_detected`]:
@@ -230,6 +232,7 @@ impl StairwayMapper {
             last_octree_pose: None,
             octree_frames: 0,
             stood_m: Vec::new(),
+            floor_hold: floor::FloorHold::default(),
             config,
         })
     }
@@ -307,35 +310,12 @@ impl StairwayMapper {
         Ok(FrameOutcome { detected, floor_z })
     }
 
-    /// The most common height (2 cm bins) of the known cells between 0.5
-    /// and 3 m from the camera and at least 0.2 m below it.
-    fn floor_under(&self, map_from_camera: &Isometry3<f64>) -> Option<f64> {
-        let map = self.elevation.as_ref()?;
-        let g = map.geometry();
+    /// The floor under the camera: the level of the elevation map around it
+    /// that the robot stands on ([`floor::FloorHold`]).
+    fn floor_under(&mut self, map_from_camera: &Isometry3<f64>) -> Option<f64> {
         let c = map_from_camera.translation.vector;
-        let reach = (3.0 / g.resolution_m).ceil() as isize;
-        let center = g.cell_of([c.x, c.y])?;
-        let mut bins: std::collections::HashMap<i64, (usize, f64)> = std::collections::HashMap::new();
-        for dr in (-reach..=reach).step_by(2) {
-            for dc in (-reach..=reach).step_by(2) {
-                let (col, row) = (center.col as isize + dc, center.row as isize + dr);
-                if col < 0 || row < 0 || col as usize >= g.cols || row as usize >= g.rows {
-                    continue;
-                }
-                let d = (dc as f64).hypot(dr as f64) * g.resolution_m;
-                let Some(h) = map.height(row as usize * g.cols + col as usize) else {
-                    continue;
-                };
-                if !(0.5..=3.0).contains(&d) || h > c.z - 0.2 {
-                    continue;
-                }
-                let e = bins.entry((h / 0.02).round() as i64).or_insert((0, 0.0));
-                e.0 += 1;
-                e.1 += h;
-            }
-        }
-        let best = bins.into_iter().max_by(|a, b| a.1 .0.cmp(&b.1 .0).then(b.0.cmp(&a.0)))?;
-        (best.1 .0 >= 20).then(|| best.1 .1 / best.1 .0 as f64)
+        let levels = floor::levels_around(self.elevation.as_ref()?, [c.x, c.y, c.z]);
+        self.floor_hold.choose(&levels, c.z, self.config.schedule.floor_merge_m)
     }
 
     /// Whether `xy` lies over a modelled flight, between its foot and its head.

@@ -442,8 +442,8 @@ impl Driver<'_> {
                 goal.goal.floor,
                 goal.utility
             );
-            self.aim(goal.goal);
             let floor_z = planner.grid(goal.goal.floor).map_or(self.pose().z, |g| g.elevation_m);
+            self.aim(goal.goal.xy_m, floor_z);
             if let Some(f) = &self.fleet {
                 let crossing = matches!(goal.target, ExploreTarget::NewFloor { .. });
                 f.claim(Some([goal.goal.xy_m[0], goal.goal.xy_m[1], floor_z]), crossing, self.robot.time_s());
@@ -504,7 +504,7 @@ impl Driver<'_> {
                 else {
                     break;
                 };
-                self.aim(stop);
+                self.aim(stop.xy_m, self.world.floor_z(stop.floor));
                 if self.follow(&plan, &mut planner) {
                     self.turn_by(std::f64::consts::TAU);
                     break;
@@ -602,11 +602,11 @@ impl Driver<'_> {
         progress(self.robot.time_s(), if reachable > 0.0 { explored / reachable } else { 0.0 });
     }
 
-    /// Records `goal` as the one the robot goes for now.
-    fn aim(&mut self, goal: Waypoint) {
-        let z = self.world.floor_z(goal.floor);
+    /// Records the goal at `xy` on the planner's floor at `z` as the one the
+    /// robot goes for now.
+    fn aim(&mut self, xy: [f64; 2], z: f64) {
         if let Some(m) = self.moments.last_mut() {
-            m.goal_m = Some([goal.xy_m[0], goal.xy_m[1], z]);
+            m.goal_m = Some([xy[0], xy[1], z]);
         }
     }
 }

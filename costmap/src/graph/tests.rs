@@ -239,25 +239,41 @@ fn a_robot_that_may_descend_goes_to_look_over_a_drop_no_flight_explains() {
 
     let mut planner = FloorPlanner::new(grids(), vec![], robot(0.2, true), VerdictConfig::default()).unwrap();
     let mut explorer = Explorer::new(ExploreConfig::default());
-    let goal = next(&mut planner, &mut explorer).expect("a look over the edge");
-    let ExploreTarget::Overlook { length_m } = goal.target else { panic!("{goal:?}") };
-    assert!((length_m - 5.0).abs() < 1e-9, "the edge runs the floor's 5 m: {length_m}");
-    assert!((goal.goal.xy_m[0] - 7.75).abs() < 1e-9 && goal.plan.reachable, "{goal:?}");
-    assert!(goal.look_at_m[0] > 7.5, "it looks towards the drop: {goal:?}");
-    // Looked over once, the edge is done.
-    explorer.tried(&goal);
-    assert_eq!(next(&mut planner, &mut explorer), None);
+    // The edge runs the floor's 5 m (4.5 m between its end cells' centres): five looks, each
+    // over a piece of it, and then it is done.
+    let mut looks = 0;
+    while let Some(goal) = next(&mut planner, &mut explorer) {
+        let ExploreTarget::Overlook { length_m } = goal.target else { panic!("{goal:?}") };
+        assert!(length_m <= crate::explore::OVERLOOK_SPAN_M, "a piece of {length_m} m");
+        assert!((goal.goal.xy_m[0] - 7.75).abs() < 1e-9 && goal.plan.reachable, "{goal:?}");
+        assert!(goal.look_at_m[0] > 7.5, "it looks towards the drop: {goal:?}");
+        explorer.tried(&goal);
+        looks += 1;
+        assert!(looks <= 5, "{goal:?}");
+    }
+    assert_eq!(looks, 5);
 
     // A robot that never descends has no reason to look.
     let mut planner = FloorPlanner::new(grids(), vec![], robot(0.2, false), VerdictConfig::default()).unwrap();
     assert_eq!(next(&mut planner, &mut Explorer::new(ExploreConfig::default())), None);
 
-    // A flight whose head is that edge explains the drop: the goal is the floor below, not a look.
+    // A flight whose head is the middle of that edge explains the drop there: the pieces
+    // within a metre of it get no look, the floor below is a goal, and the edge's far ends,
+    // which that flight does not explain, are looked over.
     let mut down = portal(0, 0, [9.5, 2.5], [7.8, 2.5], 0.15);
     down.bottom_floor = None;
     (down.bottom_m[2], down.top_m[2]) = (-3.0, 0.0);
     let mut planner = FloorPlanner::new(grids(), vec![down], robot(0.2, true), VerdictConfig::default()).unwrap();
-    let goal = next(&mut planner, &mut Explorer::new(ExploreConfig::default())).expect("the floor below");
+    let mut explorer = Explorer::new(ExploreConfig::default());
+    let mut looked = Vec::new();
+    let goal = loop {
+        let goal = next(&mut planner, &mut explorer).expect("the floor below");
+        let ExploreTarget::Overlook { .. } = goal.target else { break goal };
+        assert!((goal.look_at_m[1] - 2.5).abs() > 1.0, "a look beside the flight: {goal:?}");
+        explorer.tried(&goal);
+        looked.push(goal.look_at_m);
+        assert!(looked.len() <= 2, "{looked:?}");
+    };
     assert!(matches!(goal.target, ExploreTarget::NewFloor { up: false, .. }), "{goal:?}");
 }
 
@@ -289,9 +305,12 @@ fn an_unseen_lip_between_the_floor_and_a_drop_still_makes_its_edge() {
     let from = Waypoint { floor: 0, xy_m: [0.3, 0.75] };
     let mut planner = FloorPlanner::new(vec![fine(cells)], vec![], robot(0.1, true), VerdictConfig::default()).unwrap();
     let mut explorer = Explorer::new(ExploreConfig::default());
-    let goal = explorer.next(&mut planner, from).unwrap().expect("a goal");
-    assert!(matches!(goal.target, ExploreTarget::Overlook { .. }), "{goal:?}");
-    explorer.tried(&goal);
+    // The edge is 1.5 m long: a look at each of its two pieces, then the strip's frontier.
+    for _ in 0..2 {
+        let goal = explorer.next(&mut planner, from).unwrap().expect("a goal");
+        assert!(matches!(goal.target, ExploreTarget::Overlook { .. }), "{goal:?}");
+        explorer.tried(&goal);
+    }
     let goal = explorer.next(&mut planner, from).unwrap().expect("the strip's frontier");
     assert!(matches!(goal.target, ExploreTarget::Frontier { .. }), "{goal:?}");
 }
@@ -440,4 +459,49 @@ fn looks_at_a_flight_from_its_foot_do_not_use_up_the_tries_to_climb_it() {
     explorer.led_nowhere(up_id, true);
     let goal = explorer.next(&mut planner, from).unwrap().expect("a look");
     assert!(matches!(goal.target, ExploreTarget::Inspect { .. }), "{goal:?}");
+}
+
+#[test]
+fn a_long_drop_edge_is_looked_down_at_piece_by_piece() {
+    use crate::explore::{ExploreConfig, ExploreTarget, Explorer};
+    // A drop along the east side of a floor 3 m long (60 rows of 5 cm): one edge, three pieces.
+    let (cols, rows) = (20, 60);
+    let mut cells = vec![Occupancy::Free; cols * rows];
+    for row in 0..rows {
+        for col in 16..cols {
+            cells[row * cols + col] = Occupancy::Drop(40);
+        }
+    }
+    let mut grid = floor(cols, rows, 0.0, cells);
+    grid.geometry.resolution_m = 0.05;
+    let g = grid.geometry;
+    let edges = crate::frontier::drop_edges(&grid, 0, 1);
+    assert_eq!(edges.len(), 1, "{edges:?}");
+    let pieces = edges[0].pieces(g, crate::explore::OVERLOOK_SPAN_M);
+    assert_eq!(pieces.len(), 3, "{pieces:?}");
+    assert_eq!(pieces.iter().map(|p| p.cells).sum::<usize>(), edges[0].cells);
+    for p in &pieces {
+        let ys: Vec<f64> = p.indices.iter().map(|&i| g.center_of(g.cell_at(i))[1]).collect();
+        let (lo, hi) = ys.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| (a.min(y), b.max(y)));
+        assert!(hi - lo <= crate::explore::OVERLOOK_SPAN_M, "a piece {lo}..{hi} m");
+        assert!((p.centroid_m[1] - (lo + hi) / 2.0).abs() < 0.03, "{p:?}");
+    }
+    // The explorer looks at one piece, then at another, not at the same one twice.
+    let mut planner = FloorPlanner::new(vec![grid], vec![], robot(0.1, true), VerdictConfig::default()).unwrap();
+    let mut explorer = Explorer::new(ExploreConfig::default());
+    let from = Waypoint { floor: 0, xy_m: [0.3, 1.5] };
+    let mut looked = Vec::new();
+    while let Some(goal) = explorer.next(&mut planner, from).unwrap() {
+        if !matches!(goal.target, ExploreTarget::Overlook { .. }) || looked.len() > 3 {
+            break;
+        }
+        explorer.tried(&goal);
+        looked.push(goal.look_at_m);
+    }
+    assert_eq!(looked.len(), 3, "{looked:?}");
+    for (k, a) in looked.iter().enumerate() {
+        for b in &looked[k + 1..] {
+            assert!((a[1] - b[1]).abs() > 0.5, "{looked:?}");
+        }
+    }
 }

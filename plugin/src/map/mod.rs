@@ -3,6 +3,7 @@
 
 pub mod align;
 pub mod elevation;
+pub mod floor;
 mod grid;
 pub mod octree;
 mod portal;
