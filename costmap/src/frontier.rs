@@ -38,9 +38,11 @@ impl Frontier {
     /// with its own centroid: its cells (in `g`) split by where they lie
     /// along the run's main axis.
     pub fn pieces(&self, g: GridGeometry, span_m: f64) -> Vec<Frontier> {
+        if self.indices.is_empty() {
+            return Vec::new();
+        }
         let at: Vec<[f64; 2]> = self.indices.iter().map(|&i| g.center_of(g.cell_at(i))).collect();
-        let n = at.len().max(1) as f64;
-        let mean = at.iter().fold([0.0, 0.0], |m, p| [m[0] + p[0] / n, m[1] + p[1] / n]);
+        let mean = centroid_m(g, &self.indices);
         let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
         for p in &at {
             let (dx, dy) = (p[0] - mean[0], p[1] - mean[1]);
@@ -60,10 +62,8 @@ impl Frontier {
             .into_iter()
             .filter(|ks| !ks.is_empty())
             .map(|ks| {
-                let m = ks.len() as f64;
-                let centroid_m = ks.iter().fold([0.0, 0.0], |c, &k| [c[0] + at[k][0] / m, c[1] + at[k][1] / m]);
-                let indices = ks.iter().map(|&k| self.indices[k]).collect();
-                Frontier { floor: self.floor, cells: ks.len(), centroid_m, indices }
+                let indices: Vec<usize> = ks.iter().map(|&k| self.indices[k]).collect();
+                Frontier { floor: self.floor, cells: indices.len(), centroid_m: centroid_m(g, &indices), indices }
             })
             .collect()
     }
